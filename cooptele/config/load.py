@@ -1,0 +1,85 @@
+"""Load and validate a scenario: one clear line per mistake, before any compute."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from cooptele.config.schema import ScenarioConfig
+
+
+class ConfigError(ValueError):
+    """A scenario that cannot be flown; ``str()`` is one line per problem, each naming its key."""
+
+
+def _format(err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        if e["type"] == "missing" and e["loc"] and isinstance(e["loc"][-1], int):
+            loc = ".".join(str(p) for p in e["loc"][:-1])  # a too-short list: one line, not one per slot
+            line = f"{loc}: too few values (needs at least {e['loc'][-1] + 1})"
+            if not any(x.startswith(f"{loc}: too few") for x in lines):
+                lines.append(line)
+            continue
+        loc = ".".join(str(p) for p in e["loc"])
+        msg = e["msg"].removeprefix("Value error, ")
+        head, sep, rest = msg.partition(": ")
+        if sep and " " not in head:  # a validator that names its own field
+            loc, msg = (f"{loc}.{head}" if loc else head), rest
+        got = e.get("input")
+        shown = "" if isinstance(got, dict) or e["type"] in ("value_error", "missing") else f" (got {got!r})"
+        lines.append(f"{loc or '<top>'}: {msg}{shown}")
+    return "\n".join(lines)
+
+
+def _set_dotted(tree: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = tree
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"{key}: '{p}' is not a section")
+    node[parts[-1]] = value
+
+
+def parse_overrides(items: list[str] | None) -> dict[str, Any]:
+    """``['gains.epsilon=0.5', ...]`` -> ``{'gains.epsilon': 0.5}`` (values parsed as YAML)."""
+    out = {}
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"override '{item}': expected KEY=VALUE, e.g. gains.epsilon=0.5")
+        out[key.strip()] = yaml.safe_load(raw)
+    return out
+
+
+def validate(raw: dict, overrides: dict[str, Any] | None = None) -> ScenarioConfig:
+    """Validate a raw mapping (plus dotted overrides) into a frozen ScenarioConfig."""
+    raw = dict(raw or {})
+    for k, v in (overrides or {}).items():
+        _set_dotted(raw, k, v)
+    try:
+        cfg = ScenarioConfig.model_validate(raw)
+    except ValidationError as err:
+        raise ConfigError(_format(err)) from None
+    from cooptele.model.geometry import check_grasp  # geometry needs the validated numbers
+
+    check_grasp(cfg)
+    return cfg
+
+
+def load_config(path: str | Path, overrides: dict[str, Any] | None = None) -> ScenarioConfig:
+    """Read a YAML scenario; raise ConfigError (one line per problem) if it is not flyable."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such config file")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from None
+    if raw is not None and not isinstance(raw, dict):
+        raise ConfigError(f"{path}: top level must be a mapping of sections")
+    return validate(raw or {}, overrides)

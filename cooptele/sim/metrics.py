@@ -1,0 +1,128 @@
+"""Flight metrics, accumulated in the scan carry (so batches need no time series).
+
+Hard metrics are what a report reads; ``loss_*`` terms are smooth versions
+of the same quantities for the gradient tuner.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from cooptele.allocation.constraints import NAMES, UNITS
+from cooptele.struct import pytree_dataclass
+
+VIOLATION_TOL = 1e-3  # N or N m: a margin chi above this counts as violated
+
+
+@pytree_dataclass
+class Accumulator:
+    steps: jax.Array  # control steps flown while healthy
+    sum_pos_err: jax.Array  # sum |x_tilde| (m)
+    sum_pos_err_sq: jax.Array  # sum |x_tilde|^2 (m^2)
+    max_pos_err: jax.Array
+    max_att_err: jax.Array  # rad
+    violations: jax.Array  # (8,) control steps where any vehicle violates chi_j
+    worst_margin: jax.Array  # (8,) max over time and vehicles of chi_j
+    sum_violation_sq: jax.Array  # sum over steps of sum relu(chi)^2, smooth penalty
+    saturated_rotors: jax.Array  # rotor-steps clipped at a thrust limit
+    saturated_steps: jax.Array
+    max_rotor_thrust: jax.Array
+    alloc_not_converged: jax.Array
+    diverged_step: jax.Array  # -1 while healthy
+
+
+def init(dtype) -> Accumulator:
+    z = jnp.zeros((), dtype)
+    i = jnp.zeros((), jnp.int32)
+    return Accumulator(
+        steps=i, sum_pos_err=z, sum_pos_err_sq=z, max_pos_err=z, max_att_err=z,
+        violations=jnp.zeros((8,), jnp.int32), worst_margin=jnp.full((8,), -jnp.inf, dtype),
+        sum_violation_sq=z, saturated_rotors=i, saturated_steps=i, max_rotor_thrust=z,
+        alloc_not_converged=i, diverged_step=jnp.asarray(-1, jnp.int32),
+    )
+
+
+def update(acc: Accumulator, ok, k, pos_err, att_err, chi, n_sat, rotor_max, alloc_bad) -> Accumulator:
+    """Fold one control step in; a step after divergence changes nothing but diverged_step."""
+    okf = ok.astype(pos_err.dtype)
+    oki = ok.astype(jnp.int32)
+    viol = jnp.any(chi > VIOLATION_TOL, axis=0)
+    new = Accumulator(
+        steps=acc.steps + oki,
+        sum_pos_err=acc.sum_pos_err + okf * pos_err,
+        sum_pos_err_sq=acc.sum_pos_err_sq + okf * pos_err**2,
+        max_pos_err=jnp.where(ok, jnp.maximum(acc.max_pos_err, pos_err), acc.max_pos_err),
+        max_att_err=jnp.where(ok, jnp.maximum(acc.max_att_err, att_err), acc.max_att_err),
+        violations=acc.violations + oki * viol.astype(jnp.int32),
+        worst_margin=jnp.where(ok, jnp.maximum(acc.worst_margin, jnp.max(chi, axis=0)), acc.worst_margin),
+        sum_violation_sq=acc.sum_violation_sq + okf * jnp.sum(jax.nn.relu(chi) ** 2),
+        saturated_rotors=acc.saturated_rotors + oki * n_sat.astype(jnp.int32),
+        saturated_steps=acc.saturated_steps + oki * (n_sat > 0).astype(jnp.int32),
+        max_rotor_thrust=jnp.where(ok, jnp.maximum(acc.max_rotor_thrust, rotor_max), acc.max_rotor_thrust),
+        alloc_not_converged=acc.alloc_not_converged + oki * alloc_bad.astype(jnp.int32),
+        diverged_step=jnp.where((acc.diverged_step < 0) & ~ok, k.astype(jnp.int32), acc.diverged_step),
+    )
+    return new
+
+
+@pytree_dataclass
+class Metrics:
+    """Scalar metrics of one flight (batched: a leading axis on every leaf)."""
+
+    max_position_error_m: jax.Array
+    tracking_performance_m: jax.Array  # (1/t_f) int |x_tilde| dt
+    rms_position_error_m: jax.Array
+    max_attitude_error_deg: jax.Array
+    violation_fraction: jax.Array  # (8,), order constraints.NAMES
+    worst_margin: jax.Array  # (8,), N or N m; > 0 means violated somewhere
+    saturation_count: jax.Array  # rotor commands clipped
+    saturation_fraction: jax.Array  # control steps with any clip
+    max_rotor_thrust_N: jax.Array
+    allocation_not_converged: jax.Array  # control steps
+    diverged: jax.Array  # bool
+    diverged_time_s: jax.Array  # nan if healthy
+    flown_time_s: jax.Array
+    loss_tracking: jax.Array  # mean |x_tilde|^2, m^2, smooth
+    loss_violation: jax.Array  # mean sum relu(chi)^2, smooth
+
+
+def finalize(acc: Accumulator, t_control: float) -> Metrics:
+    steps = jnp.maximum(acc.steps, 1).astype(acc.sum_pos_err.dtype)
+    diverged = acc.diverged_step >= 0
+    return Metrics(
+        max_position_error_m=acc.max_pos_err,
+        tracking_performance_m=acc.sum_pos_err / steps,
+        rms_position_error_m=jnp.sqrt(acc.sum_pos_err_sq / steps),
+        max_attitude_error_deg=jnp.rad2deg(acc.max_att_err),
+        violation_fraction=acc.violations / steps,
+        worst_margin=acc.worst_margin,
+        saturation_count=acc.saturated_rotors,
+        saturation_fraction=acc.saturated_steps / steps,
+        max_rotor_thrust_N=acc.max_rotor_thrust,
+        allocation_not_converged=acc.alloc_not_converged,
+        diverged=diverged,
+        diverged_time_s=jnp.where(diverged, acc.diverged_step * t_control, jnp.nan),
+        flown_time_s=acc.steps * t_control,
+        loss_tracking=acc.sum_pos_err_sq / steps,
+        loss_violation=acc.sum_violation_sq / steps,
+    )
+
+
+def to_dict(m: Metrics) -> dict:
+    """Plain, named-with-units dict of a single flight's metrics (for metrics.json)."""
+    import numpy as np
+
+    out = {}
+    for k, v in m.__dict__.items():
+        v = np.asarray(v)
+        if k in ("violation_fraction", "worst_margin"):
+            unit = {"violation_fraction": lambda u: "fraction", "worst_margin": lambda u: u}[k]
+            out[k] = {f"{n}": {"value": float(x), "unit": unit(u)} for n, u, x in zip(NAMES, UNITS, v)}
+        elif v.dtype == bool:
+            out[k] = bool(v)
+        else:
+            out[k] = float(v) if v.dtype.kind == "f" else int(v)
+    if np.isnan(out.get("diverged_time_s", 0.0)):
+        out["diverged_time_s"] = None
+    return out
