@@ -1,0 +1,17 @@
+"""Force allocation (9)-(16): one interface, solvers chosen by config."""
+
+from cooptele.allocation import closed_form
+from cooptele.allocation.problem import AllocationInfo, AllocationProblem, Status
+
+SOLVERS = {"closed_form": closed_form.allocate}
+
+
+def allocate(params, prob):
+    """Dispatch on the static ``params.solver``: (f (n, 3) object frame, AllocationInfo)."""
+    try:
+        return SOLVERS[params.solver](params, prob)
+    except KeyError:
+        raise ValueError(f"allocation.solver: unknown solver {params.solver!r}; known: {sorted(SOLVERS)}") from None
+
+
+__all__ = ["AllocationInfo", "AllocationProblem", "Status", "allocate", "SOLVERS"]
