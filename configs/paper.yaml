@@ -34,8 +34,8 @@ gains:
   kp: [9, 9, 9, 25, 25, 25]
   kd: [6, 6, 6, 10, 10, 10]
   epsilon: 1.0
-  k_r: [0.6, 0.6, 0.4]
-  k_omega: [0.1, 0.1, 0.08]
+  k_r: [3.0, 3.0, 1.0]        # N m/rad: 20 rad/s roll/pitch loop at 100 Hz
+  k_omega: [0.2, 0.2, 0.12]   # N m s/rad
 allocation:
   solver: closed_form
 rates:

@@ -8,10 +8,9 @@ SOLVERS = {"closed_form": closed_form.allocate}
 
 def allocate(params, prob):
     """Dispatch on the static ``params.solver``: (f (n, 3) object frame, AllocationInfo)."""
-    try:
-        return SOLVERS[params.solver](params, prob)
-    except KeyError:
-        raise ValueError(f"allocation.solver: unknown solver {params.solver!r}; known: {sorted(SOLVERS)}") from None
+    if params.solver not in SOLVERS:
+        raise ValueError(f"allocation.solver: unknown solver {params.solver!r}; known: {sorted(SOLVERS)}")
+    return SOLVERS[params.solver](params, prob)
 
 
 __all__ = ["AllocationInfo", "AllocationProblem", "Status", "allocate", "SOLVERS"]

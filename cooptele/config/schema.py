@@ -136,8 +136,8 @@ class GainsConfig(_Strict):
     kp: Vec6 = Field((9.0, 9.0, 9.0, 25.0, 25.0, 25.0), description="K_P of (8): 1/s^2, (x,y,z,roll,pitch,yaw)")
     kd: Vec6 = Field((6.0, 6.0, 6.0, 10.0, 10.0, 10.0), description="K_D of (8): 1/s")
     epsilon: float = Field(1.0, ge=0, description="epsilon of (15), weight of force variation")
-    k_r: Vec3 = Field((0.6, 0.6, 0.4), description="K_R of (20): N m / rad")
-    k_omega: Vec3 = Field((0.1, 0.1, 0.08), description="K_omega of (20): N m s / rad")
+    k_r: Vec3 = Field((3.0, 3.0, 1.0), description="K_R of (20): N m / rad")
+    k_omega: Vec3 = Field((0.2, 0.2, 0.12), description="K_omega of (20): N m s / rad")
 
     @model_validator(mode="after")
     def _positive(self):

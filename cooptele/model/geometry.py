@@ -78,7 +78,15 @@ def contact_frame(normal):
 
 
 def _one_contact(shape, size, azimuth, height, offset):
-    """Shift (azimuth, height) by an on-surface offset (arc m, vertical m), first order."""
+    """Shift (azimuth, height) by an on-surface offset (arc m, vertical m).
+
+    On a box face the shift is an exact translation in the face plane; on the
+    cylinder the arc is exact; on the sphere it is first order in the offset.
+    """
+    if shape == "box":
+        p, n = surface_point(shape, size, azimuth, height)
+        t = contact_frame(n)[:, 1]
+        return p + offset[0] * t + offset[1] * jnp.array([0.0, 0.0, 1.0]), n
     def point(a, h):
         return surface_point(shape, size, a, h)[0]
 

@@ -60,6 +60,7 @@ class StepLog:
     f_applied: jax.Array  # (n, 3) world, thrust actually produced
     d_contact: jax.Array  # (n, 3) object frame, force at the contacts
     vehicle_rpy: jax.Array  # (n, 3)
+    vehicle_att_err: jax.Array  # (n,) rad, angle of R_d^T R_i of (18)
     rotor_thrust: jax.Array  # (n, 4)
     chi: jax.Array  # (n, 8) margins of (13)
     saturated: jax.Array  # rotors clipped this step
@@ -95,7 +96,8 @@ def vehicle_load(m_v, s: TeamState, acc, r):
 def control(params: FlightParams, s: TeamState, ref: pose.PoseRef, f_prev_w):
     """The whole control chain of one step: (8) -> (16) -> (17)-(20) -> mixer.
 
-    Returns (rotor thrusts (n, 4), allocated f (n, 3) world, f_E (6,), AllocationInfo, clipped count).
+    Returns (rotor thrusts (n, 4), allocated f (n, 3) world, f_E (6,), AllocationInfo, clipped count,
+    vehicle attitude errors (n,) rad: rotation angle of R_d^T R_i).
     """
     f_e, acc_cmd = pose.pose_control(params.gains, params.nominal, s, ref)
     w = vehicle_load(params.vehicle.mass, s, acc_cmd, params.nominal.grasp.r)
@@ -105,11 +107,12 @@ def control(params: FlightParams, s: TeamState, ref: pose.PoseRef, f_prev_w):
     f_b, info = allocation.allocate(params, prob)
     f_w = f_b @ s.R.T
     yaw = jnp.arctan2(s.R[1, 0], s.R[0, 0])
-    lam, u_moment, _ = jax.vmap(attitude.attitude_thrust, (None, None, 0, 0, 0, None))(
+    lam, u_moment, r_d = jax.vmap(attitude.attitude_thrust, (None, None, 0, 0, 0, None))(
         params.gains, params.vehicle, f_w, s.R_v, s.w_v, yaw
     )
     thrust, n_sat = jax.vmap(attitude.mix, (None, 0, 0))(params.vehicle, lam, u_moment)
-    return thrust, f_w, f_e, info, jnp.sum(n_sat)
+    att = jax.vmap(lambda a, b: so3.rotation_angle(a.T @ b))(r_d, s.R_v)
+    return thrust, f_w, f_e, info, jnp.sum(n_sat), att
 
 
 def hover_allocation(params: FlightParams, s: TeamState):
@@ -133,7 +136,7 @@ def control_period(model, params: FlightParams, grasp: Grasp, carry: Carry, k, r
     """Control step k then ``control_every`` physics steps under zero-order hold."""
     d0 = carry.data
     s = observe(d0.qpos, d0.qvel, grasp.neutral)
-    thrust, f_w, f_e, info, n_sat = control(params, s, ref, carry.f_prev)
+    thrust, f_w, f_e, info, n_sat, veh_att = control(params, s, ref, carry.f_prev)
     d1 = mjx.step(model, d0.replace(ctrl=thrust.reshape(-1).astype(d0.ctrl.dtype)))
     # Margins on what was applied: the produced thrust and the contact force from the
     # object acceleration MuJoCo computed at this state (qacc of the first sub-step).
@@ -145,7 +148,7 @@ def control_period(model, params: FlightParams, grasp: Grasp, carry: Carry, k, r
     d_end = jax.lax.fori_loop(0, params.control_every - 1, lambda _, d: mjx.step(model, d), d1)
 
     e_p, e_r, _ = pose.pose_errors(s, ref)
-    pos_err = so3.safe_norm(e_p, 0.0)
+    pos_err = so3.safe_norm(e_p, 1e-9)  # finite gradient at zero error
     att_err = so3.rotation_angle(ref.R.T @ s.R)
     healthy = carry.ok & _finite((d_end.qpos, d_end.qvel)) & (pos_err < params.divergence_error)
     data = jax.tree.map(lambda new, old: jnp.where(healthy, new, old), d_end, d0)
@@ -156,7 +159,7 @@ def control_period(model, params: FlightParams, grasp: Grasp, carry: Carry, k, r
     log = StepLog(
         t=k * params.dt * params.control_every, p=s.p, rpy=so3.rpy(s.R), v=s.v, p_d=ref.p,
         pos_err=pos_err, att_err=att_err, f_E=f_e, f_alloc=f_w, f_applied=f_applied_w,
-        d_contact=d_contact, vehicle_rpy=jax.vmap(so3.rpy)(s.R_v), rotor_thrust=thrust, chi=chi,
+        d_contact=d_contact, vehicle_rpy=jax.vmap(so3.rpy)(s.R_v), vehicle_att_err=veh_att, rotor_thrust=thrust, chi=chi,
         saturated=n_sat, alloc_status=info.status,
     )
     return new, log

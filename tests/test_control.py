@@ -1,0 +1,47 @@
+"""Control chain: hover balance (8)+(14), attitude controller (17)-(20)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from cooptele import so3
+from cooptele.sim import loop
+
+from helpers import FLY, paper_setup
+
+
+def test_hover_balances_weight_and_holds_within_1mm_for_5s():
+    s = paper_setup(duration=5.0, **{"reference.kind": "hover"})
+    m, log = FLY(s.model, s.params, s.sample(), s.ref_p, s.ref_v)
+    cfg = s.cfg
+    weight = (cfg.object.mass + 3 * cfg.vehicles.mass) * 9.81
+    f = np.asarray(log.f_alloc)  # (K, n, 3) world
+    np.testing.assert_allclose(f[:, :, 2].sum(1), weight, rtol=1e-9)
+    np.testing.assert_allclose(f[:, :, :2], 0.0, atol=1e-9)
+    # each vehicle carries itself plus a third of the barrel (symmetric grasp)
+    np.testing.assert_allclose(f[0, :, 2], weight / 3, rtol=1e-9)
+    drift = np.linalg.norm(np.asarray(log.p) - np.asarray(cfg.initial.position), axis=1).max()
+    assert drift < 1e-3, drift
+    assert not bool(m.diverged)
+    # the force reaching each contact is the barrel's share: eq. (5), not the thrust
+    np.testing.assert_allclose(np.asarray(log.d_contact)[10, :, 2], cfg.object.mass * 9.81 / 3, rtol=1e-6)
+
+
+def test_attitude_controller_recovers_30deg_tilt_within_1deg_in_1s():
+    s = paper_setup(duration=1.5, **{"reference.kind": "hover"})
+    sample = s.sample()
+    m, grasp, carry = loop.start(s.model, s.params, sample)
+    tilt = so3.mat_to_quat(so3.rot_axis_angle(jnp.array([1.0, 1.0, 0.0]) / jnp.sqrt(2.0), jnp.deg2rad(30.0)))
+    d = carry.data
+    carry = carry.replace(data=d.replace(qpos=d.qpos.at[7:11].set(tilt)))
+    adv = jax.jit(loop.advance, static_argnames="record")
+    carry, log = adv(m, s.params, grasp, carry, jnp.arange(s.steps), s.ref_p, s.ref_v)
+    err = np.rad2deg(np.asarray(log.vehicle_att_err)[:, 0])
+    t = np.asarray(log.t)
+    assert err[0] == pytest.approx(30.0, abs=0.5)
+    settled = t[np.argmax(err < 1.0)] if np.any(err < 1.0) else np.inf
+    assert settled < 1.0, f"tilt error {err[t < 1.0].min():.2f} deg, first below 1 deg at {settled}"
+    assert np.all(err[t >= settled] < 1.0)  # and it stays there
+    # the others answer the tilted vehicle's sideways push, then settle too
+    assert np.rad2deg(np.asarray(log.vehicle_att_err)[t >= 1.0, 1:]).max() < 1.0

@@ -1,0 +1,60 @@
+"""The reference flight of configs/paper.yaml: the paper's 0.30 m bound, with
+nominal contacts and with contact offsets of the full 10 % of the object size."""
+
+import jax
+import numpy as np
+import pytest
+
+from cooptele.config import validate
+from cooptele.sim import build, loop
+
+from helpers import FLY, offsets_at_max, paper_cfg, paper_setup
+
+BOUND = 0.30  # m, "maximum position error less than 30 cm" (Sec. IV)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return paper_setup()
+
+
+def test_nominal_flight_within_papers_bound_and_reaches_target(setup):
+    s = setup
+    m, log = FLY(s.model, s.params, s.sample(np.zeros((3, 2))), s.ref_p, s.ref_v)
+    assert not bool(m.diverged)
+    assert float(m.max_position_error_m) < BOUND
+    assert np.linalg.norm(np.asarray(log.p)[-1] - np.array([-7.0, 0, 0])) < 0.12  # completion radius
+    assert np.all(np.asarray(m.violation_fraction) == 0.0)
+
+
+def test_flight_with_10_percent_contact_offsets_within_bound(setup):
+    s = setup
+    off = offsets_at_max(s.cfg, 4, seed=3)
+    assert np.allclose(np.linalg.norm(off, axis=-1), 0.1 * 0.30)
+    batched = jax.jit(jax.vmap(lambda smp: loop.fly(s.model, s.params, smp, s.ref_p, s.ref_v, record=False)[0]))
+    m = batched(loop.Sample(offsets=np.asarray(off)))
+    assert not np.any(np.asarray(m.diverged))
+    assert np.all(np.asarray(m.max_position_error_m) < BOUND), np.asarray(m.max_position_error_m)
+    # a single vmapped lane equals the one-sample flight
+    m0, _ = FLY(s.model, s.params, loop.Sample(offsets=np.asarray(off[0])), s.ref_p, s.ref_v)
+    np.testing.assert_allclose(np.asarray(m.max_position_error_m)[0], float(m0.max_position_error_m), rtol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "over",
+    [
+        {"vehicles.count": 4},
+        {"vehicles.count": 5, "contacts.tool_length": 0.35},
+        {"object.shape": "box", "object.size": [0.24, 0.24, 0.30]},
+        {"object.shape": "sphere", "object.size": [0.14], "contacts.heights": 0.03},
+    ],
+    ids=["n4", "n5", "box", "sphere"],
+)
+def test_other_teams_and_shapes_fly_from_config_alone(over):
+    cfg = validate(paper_cfg().model_dump(), over)
+    s = build.setup(cfg, duration=8.0)
+    off = offsets_at_max(cfg, 1, seed=1)[0]
+    m, log = FLY(s.model, s.params, s.sample(off), s.ref_p, s.ref_v)
+    assert not bool(m.diverged)
+    assert float(m.max_position_error_m) < BOUND
+    assert np.asarray(log.f_alloc).shape[1] == cfg.vehicles.count
