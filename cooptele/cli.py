@@ -124,5 +124,76 @@ def fly(
         raise typer.Exit(1)
 
 
+class _SweepProgress:
+    """rich progress bar with samples per second and ETA."""
+
+    def __init__(self, bar: Progress, name: str):
+        self.bar, self.name, self.task = bar, name, None
+
+    def start(self, total: int, done: int) -> None:
+        self.task = self.bar.add_task(f"{self.name}", total=total, completed=done, rate="")
+
+    def advance(self, n: int, seconds: float) -> None:
+        self.bar.update(self.task, advance=n, rate=f"{n / max(seconds, 1e-9):,.0f} samples/s")
+
+
+@app.command()
+def sweep(
+    sweep_file: Annotated[Path, typer.Argument(help="sweep YAML, e.g. configs/sweeps/offsets_mc.yaml")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="output folder (resumes if it holds this sweep)")],
+    chunk: Annotated[Optional[int], typer.Option(help="samples per stored chunk (overrides the file)")] = None,
+    lanes: Annotated[Optional[int], typer.Option(help="compiled vmap width (overrides the file)")] = None,
+    coordinator: Annotated[Optional[str], typer.Option(help="multi-host: coordinator host:port (jax.distributed)")] = None,
+    num_processes: Annotated[int, typer.Option(help="multi-host: number of processes")] = 1,
+    process_id: Annotated[int, typer.Option(help="multi-host: this process's index")] = 0,
+) -> None:
+    """Run a sweep / Monte Carlo batch; killed runs resume with the same command."""
+    from cooptele.batch import load_sweep, run
+    from cooptele.config import ConfigError
+
+    try:
+        sw = load_sweep(sweep_file, chunk, lanes)
+    except ConfigError as e:
+        for line in str(e).splitlines():
+            err.print(f"[red]config error[/red] {line}", highlight=False)
+        raise typer.Exit(2) from None
+    import jax
+
+    jax.config.update("jax_enable_x64", sw.base.precision == "float64")
+    if coordinator:
+        jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
+        num_processes, process_id = jax.process_count(), jax.process_index()
+    cols = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+            TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn())
+    t0 = time.perf_counter()
+    try:
+        with Progress(*cols, console=err) as bar:
+            res = run(sw, out, process_index=process_id, process_count=num_processes,
+                      progress=_SweepProgress(bar, sw.spec.name))
+    except ConfigError as e:
+        err.print(f"[red]config error[/red] {e}", highlight=False)
+        raise typer.Exit(2) from None
+    if res is None:
+        Console().print(f"process {process_id}: chunks written to {out}; process 0 merges")
+        return
+    import pandas as pd
+
+    summ = pd.read_csv(out / "summary.csv")
+    table = Table(title=f"{sw.spec.name}: {sw.total} samples in {time.perf_counter() - t0:.1f} s")
+    show = ["point"] + [c for c in summ.columns if c.startswith("grid.")] + [
+        "failure_rate", "max_position_error_m.mean", "max_position_error_m.q95", "tracking_performance_m.mean",
+        "max_attitude_error_deg.mean"]
+    for c in show:
+        table.add_column(c, justify="right")
+    for _, row in summ.iterrows():
+        table.add_row(*[f"{row[c]:.4g}" if isinstance(row[c], float) else str(row[c]) for c in show])
+    Console().print(table)
+    Console().print(f"wrote {out}/results.parquet, summary.csv, summary.json, versions.json", highlight=False)
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(app())
+
+from cooptele import mission_cli  # noqa: E402
+
+mission_cli.register(app)

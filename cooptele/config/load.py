@@ -28,7 +28,9 @@ def _format(err: ValidationError) -> str:
         msg = e["msg"].removeprefix("Value error, ")
         head, sep, rest = msg.partition(": ")
         if sep and " " not in head:  # a validator that names its own field
-            loc, msg = (f"{loc}.{head}" if loc else head), rest
+            if not loc.endswith(head):
+                loc = f"{loc}.{head}" if loc else head
+            msg = rest
         got = e.get("input")
         shown = "" if isinstance(got, dict) or e["type"] in ("value_error", "missing") else f" (got {got!r})"
         lines.append(f"{loc or '<top>'}: {msg}{shown}")

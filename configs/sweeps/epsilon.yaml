@@ -1,0 +1,12 @@
+# The variation weight epsilon of (15), with 10 % contact offsets (the same
+# draws at every epsilon: common random numbers).
+name: epsilon
+base: ../paper.yaml
+samples: 256
+seed: 1
+chunk: 1024
+lanes: 256
+grid:
+  gains.epsilon: [0.0, 0.1, 0.3, 1.0, 3.0, 10.0]
+random:
+  contacts.offsets: {disc: 0.10}

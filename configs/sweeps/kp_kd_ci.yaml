@@ -1,0 +1,13 @@
+# CI-sized variant of kp_kd.yaml.
+name: kp_kd_ci
+base: ../paper.yaml
+overrides: {flight.duration: 1.0}
+samples: 2
+seed: 2
+chunk: 8
+lanes: 2
+grid:
+  gains.kp: {scale: [0.5, 1.0, 2.0]}
+  gains.kd: {scale: [0.5, 1.0, 2.0]}
+random:
+  contacts.offsets: {disc: 0.10}

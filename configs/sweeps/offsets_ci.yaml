@@ -1,0 +1,10 @@
+# CI-sized variant of offsets_mc.yaml: contact-offset Monte Carlo, short flight.
+name: offsets_ci
+base: ../paper.yaml
+overrides: {flight.duration: 2.0}
+samples: 8
+seed: 0
+chunk: 4
+lanes: 2
+random:
+  contacts.offsets: {disc: 0.10}

@@ -1,0 +1,239 @@
+"""The batch engine: one-sample flights, vmapped, in chunks, sharded over every
+local device, stored per chunk, resumable and deterministic.
+
+Sample ``g`` (0 <= g < points * samples) is grid point ``g // samples`` and
+Monte Carlo draw ``j = g % samples``. Its random inputs come from
+``fold_in(key(seed), j)`` alone, so every grid point sees the same contact
+offsets for the same j (common random numbers) and nothing depends on the
+chunk size, the device count or the process count.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from cooptele.allocation.constraints import NAMES
+from cooptele.batch import store
+from cooptele.batch.spec import RANDOM_GAIN_PATHS, Disc, LogNormal, Normal, Sweep, Uniform
+from cooptele.model.geometry import sample_offsets
+from cooptele.sim import build, loop
+
+
+def _stack(trees):
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+def _varies(stacked):
+    """in_axes tree: 0 for leaves that differ between grid points, None otherwise."""
+    return jax.tree.map(lambda x: 0 if not bool(jnp.all(x == x[:1])) else None, stacked)
+
+
+def _first(stacked):
+    return jax.tree.map(lambda x: x[0], stacked)
+
+
+@dataclasses.dataclass
+class Engine:
+    sweep: Sweep
+    devices: list
+
+    def __post_init__(self):
+        setups = [build.setup(cfg) for cfg in self.sweep.configs]
+        self.setup0 = setups[0]
+        self.n = self.setup0.params.n
+        self.dtype = self.setup0.ref_p.dtype
+        models = _stack([s.model for s in setups])
+        self.model_axes = _varies(models)
+        # leaves shared by every point are passed once; varying ones per sample
+        self.model_shared = jax.tree.map(lambda x, a: x[0] if a is None else x, models, self.model_axes)
+        self.params = _stack([s.params for s in setups])
+        self.ref_p = jnp.stack([s.ref_p for s in setups])
+        self.ref_v = jnp.stack([s.ref_v for s in setups])
+        self.offset_radius = jnp.asarray(
+            [self._disc(c) * c.object.characteristic_size for c in self.sweep.configs], self.dtype)
+        self.mesh = Mesh(np.asarray(self.devices), ("batch",))
+        self._fn = jax.jit(self._chunk)
+
+    def _disc(self, cfg):
+        d = self.sweep.spec.random.get("contacts.offsets")
+        return d.disc if isinstance(d, Disc) else 0.0
+
+    # -- one sample's inputs, all from (point, j) ---------------------------------
+    def _draw(self, key, dist, shape):
+        if isinstance(dist, Uniform):
+            return jax.random.uniform(key, shape, self.dtype, *dist.uniform)
+        if isinstance(dist, Normal):
+            x = dist.normal[0] + dist.normal[1] * jax.random.normal(key, shape, self.dtype)
+            return x if dist.clip is None else jnp.clip(x, *dist.clip)
+        if isinstance(dist, LogNormal):
+            return dist.lognormal[0] * jnp.exp(dist.lognormal[1] * jax.random.normal(key, shape, self.dtype))
+        raise TypeError(dist)
+
+    def _inputs(self, point, j):
+        key = jax.random.fold_in(jax.random.key(self.sweep.spec.seed), j)
+        params = jax.tree.map(lambda x: x[point], self.params)
+        offsets = jnp.zeros((self.n, 2), self.dtype)
+        drawn = {}
+        for a, (path, dist) in enumerate(sorted(self.sweep.spec.random.items())):
+            k = jax.random.fold_in(key, a)
+            if path == "contacts.offsets":
+                offsets = sample_offsets(k, self.n, self.offset_radius[point])
+                continue
+            group, leaf = RANDOM_GAIN_PATHS[path]
+            x = self._draw(k, dist, ())
+            g = getattr(params, group)
+            old = getattr(g, leaf)
+            new = x if old.ndim == 0 else old * x  # a vector gain is scaled by the draw
+            params = params.replace(**{group: g.replace(**{leaf: new.astype(old.dtype)})})
+            drawn[path] = x
+        return params, loop.Sample(offsets=offsets), drawn
+
+    def _one(self, model_part, point, j):
+        model = jax.tree.map(lambda s, p, a: s if a is None else p, self.model_shared, model_part, self.model_axes)
+        params, sample, drawn = self._inputs(point, j)
+        metrics, _ = loop.fly(model, params, sample, self.ref_p[point], self.ref_v[point], record=False)
+        return metrics, sample.offsets, drawn
+
+    def _lanes(self, point, j):
+        """One compiled vmap of exactly ``lanes`` samples."""
+        model_part = jax.tree.map(lambda s, a: None if a is None else s[point], self.model_shared, self.model_axes)
+        axes = (jax.tree.map(lambda a: None if a is None else 0, self.model_axes,
+                             is_leaf=lambda x: x is None), 0, 0)
+        return jax.vmap(self._one, in_axes=axes)(model_part, point, j)
+
+    def _local(self, point, j):
+        """One device's shard (m * lanes,): a lax.map over fixed-width vmaps, so a
+        sample's arithmetic never depends on the chunk size or the device count."""
+        lanes = self.sweep.spec.lanes
+        out = jax.lax.map(lambda pj: self._lanes(*pj), (point.reshape(-1, lanes), j.reshape(-1, lanes)))
+        return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), out)
+
+    def _chunk(self, point, j):
+        spec = PartitionSpec("batch")
+        return jax.shard_map(self._local, mesh=self.mesh, in_specs=(spec, spec), out_specs=spec,
+                             check_vma=False)(point, j)
+
+    def run_chunk(self, g: np.ndarray):
+        """Metrics of global samples g (B,); padded (with copies of the last sample) so every
+        device gets a whole number of ``lanes``-wide vmaps."""
+        k = len(self.devices)
+        unit = k * self.sweep.spec.lanes
+        pad = (-len(g)) % unit
+        gp = np.concatenate([g, np.repeat(g[-1:], pad)]) if pad else g
+        s = self.sweep.spec.samples
+        shard = NamedSharding(self.mesh, PartitionSpec("batch"))
+        point = jax.device_put(jnp.asarray(gp // s, jnp.int32), shard)
+        j = jax.device_put(jnp.asarray(gp % s, jnp.int32), shard)
+        out = jax.device_get(self._fn(point, j))
+        return jax.tree.map(lambda x: np.asarray(x)[: len(g)], out)
+
+
+def frame(sweep: Sweep, g: np.ndarray, out) -> pd.DataFrame:
+    """One row per sample: its parameters, metrics and status flags."""
+    metrics, offsets, drawn = out
+    s = sweep.spec.samples
+    cols = {"sample": g, "point": g // s, "draw": g % s}
+    for axis in sweep.axes:
+        vals = [sweep.points[p][axis] for p in g // s]
+        cols[f"grid.{axis}"] = [json.dumps(v) if not isinstance(v, (int, float)) else float(v) for v in vals]
+    for i in range(offsets.shape[1]):
+        cols[f"offset{i}_t_m"] = offsets[:, i, 0]
+        cols[f"offset{i}_z_m"] = offsets[:, i, 1]
+    for path, x in drawn.items():
+        cols[f"random.{path}"] = x
+    for name, v in metrics.__dict__.items():
+        v = np.asarray(v)
+        if v.ndim == 2:
+            for c, nm in enumerate(NAMES):
+                cols[f"{name}.{nm}"] = v[:, c]
+        else:
+            cols[name] = v
+    cols["failed"] = np.asarray(metrics.diverged)
+    return pd.DataFrame(cols)
+
+
+def chunks(sweep: Sweep, chunk: int):
+    """[(chunk index, global sample indices)], fixed by the chunk size."""
+    total = sweep.total
+    return [(i, np.arange(i * chunk, min((i + 1) * chunk, total))) for i in range(math.ceil(total / chunk))]
+
+
+def versions() -> dict:
+    import mujoco
+
+    import cooptele
+
+    out = {"cooptele": cooptele.__version__, "jax": jax.__version__, "mujoco": mujoco.__version__,
+           "numpy": np.__version__, "pandas": pd.__version__}
+    try:
+        from importlib.metadata import version
+
+        out["jaxlib"] = version("jaxlib")
+        out["mujoco-mjx"] = version("mujoco-mjx")
+    except Exception:  # noqa: BLE001
+        pass
+    out["devices"] = [d.device_kind for d in jax.devices()]
+    return out
+
+
+def run(sweep: Sweep, out: Path, *, process_index: int = 0, process_count: int = 1,
+        progress=None, devices=None) -> pd.DataFrame | None:
+    """Run (or resume) a sweep into ``out``; returns the merged results on the merging process."""
+    out = Path(out)
+    manifest = {"name": sweep.spec.name, "fingerprint": sweep.fingerprint(), "total_samples": sweep.total,
+                "grid_points": sweep.n_points, "samples_per_point": sweep.spec.samples}
+    store.check_manifest(out, manifest)
+    chunk = sweep.spec.chunk
+    todo = [(i, g) for i, g in chunks(sweep, chunk) if i % process_count == process_index]
+    missing = [(i, g) for i, g in todo if store.read_chunk(out, i, g) is None]
+    engine = None
+    done = sum(len(g) for _, g in todo) - sum(len(g) for _, g in missing)
+    if progress is not None:
+        progress.start(total=sum(len(g) for _, g in todo), done=done)
+    for i, g in missing:
+        if engine is None:
+            engine = Engine(sweep, devices or jax.local_devices())
+        t0 = time.perf_counter()
+        rows = frame(sweep, g, engine.run_chunk(g))
+        store.write_chunk(out, i, rows)
+        if progress is not None:
+            progress.advance(len(g), time.perf_counter() - t0)
+    if process_index != 0:
+        return None
+    return merge(sweep, out)
+
+
+def merge(sweep: Sweep, out: Path) -> pd.DataFrame | None:
+    """Concatenate all chunks (if all present) into results.parquet + summary."""
+    from cooptele.batch.summary import summarize
+
+    parts = []
+    for i, g in chunks(sweep, sweep.spec.chunk):
+        f = store.read_chunk(out, i, g)
+        if f is None:
+            return None
+        parts.append(f)
+    res = pd.concat(parts, ignore_index=True)
+    tmp = out / ".results.parquet.tmp"
+    res.to_parquet(tmp, index=False)
+    tmp.replace(out / "results.parquet")
+    summ = summarize(sweep, res)
+    store.atomic_write_text(out / "summary.csv", summ.to_csv(index=False))
+    store.atomic_write_text(out / "summary.json", summ.to_json(orient="records", indent=2))
+    store.atomic_write_text(out / "versions.json", json.dumps(versions(), indent=2))
+    import yaml
+
+    store.atomic_write_text(out / "base_config.yaml",
+                            yaml.safe_dump(json.loads(sweep.base.model_dump_json()), sort_keys=False))
+    store.atomic_write_text(out / "sweep.yaml", yaml.safe_dump(json.loads(sweep.spec.model_dump_json()), sort_keys=False))
+    return res

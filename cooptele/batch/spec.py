@@ -1,0 +1,247 @@
+"""Sweep files (``configs/sweeps/*.yaml``): a base scenario, grid axes, random
+axes, a sample count and a seed. Validated before any compute; one line per
+mistake naming the key and the rule.
+
+```yaml
+base: ../paper.yaml            # scenario, relative to this file
+overrides: {flight.duration: 32.0}
+samples: 4096                  # Monte Carlo samples per grid point
+seed: 0
+grid:                          # cartesian product of these axes
+  gains.epsilon: [0.1, 1.0, 10.0]          # any config key: values replace it
+  gains.kp: {scale: [0.5, 1.0, 2.0]}       # or scale a number / vector
+random:                        # drawn per sample, deterministically from (seed, sample index)
+  contacts.offsets: {disc: 0.10}           # uniform in a disc of 10 % of the object size
+  gains.epsilon: {uniform: [0.1, 2.0]}     # traced gains only: uniform / normal / lognormal
+```
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Annotated, Any, Union
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, field_validator, model_validator
+
+from cooptele.config.load import ConfigError, _format, _set_dotted, load_config, validate
+
+# Random axes act on traced leaves of FlightParams, per sample (no rebuild).
+RANDOM_GAIN_PATHS = {"gains.epsilon": ("gains", "epsilon"), "gains.kp": ("gains", "kp"),
+                     "gains.kd": ("gains", "kd"), "gains.k_r": ("gains", "k_r"),
+                     "gains.k_omega": ("gains", "k_omega")}
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Scale(_Strict):
+    scale: tuple[float, ...] = Field(min_length=1)
+
+
+class Disc(_Strict):
+    disc: float = Field(ge=0.0, le=0.5, description="radius as a fraction of the object size")
+
+
+class Uniform(_Strict):
+    uniform: tuple[float, float]
+
+    @model_validator(mode="after")
+    def _bounds(self):
+        lo, hi = self.uniform
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(f"uniform: need finite low < high, got [{lo}, {hi}]")
+        return self
+
+
+class Normal(_Strict):
+    normal: tuple[float, float] = Field(description="(mean, std)")
+    clip: tuple[float, float] | None = None
+
+    @model_validator(mode="after")
+    def _bounds(self):
+        if not self.normal[1] > 0:
+            raise ValueError(f"normal: std must be > 0, got {self.normal[1]}")
+        if self.clip is not None and not self.clip[0] < self.clip[1]:
+            raise ValueError(f"clip: need low < high, got {list(self.clip)}")
+        return self
+
+
+class LogNormal(_Strict):
+    lognormal: tuple[float, float] = Field(description="(median, sigma of log)")
+
+    @model_validator(mode="after")
+    def _bounds(self):
+        if not (self.lognormal[0] > 0 and self.lognormal[1] > 0):
+            raise ValueError(f"lognormal: median and sigma must be > 0, got {list(self.lognormal)}")
+        return self
+
+
+def _kind(v):
+    for cls, tag in ((Disc, "disc"), (Uniform, "uniform"), (Normal, "normal"), (LogNormal, "lognormal")):
+        if isinstance(v, cls):
+            return tag
+    if isinstance(v, dict) and len(v) >= 1:
+        for k in ("disc", "uniform", "normal", "lognormal"):
+            if k in v:
+                return k
+    return None
+
+
+Distribution = Annotated[
+    Union[Annotated[Disc, Tag("disc")], Annotated[Uniform, Tag("uniform")],
+          Annotated[Normal, Tag("normal")], Annotated[LogNormal, Tag("lognormal")]],
+    Discriminator(_kind, custom_error_type="distribution",
+                  custom_error_message="expected one of {disc: F}, {uniform: [lo, hi]}, "
+                                       "{normal: [mean, std]}, {lognormal: [median, sigma]}"),
+]
+
+
+class SweepSpec(_Strict):
+    base: str = Field(description="scenario YAML, relative to the sweep file")
+    overrides: dict[str, Any] = {}
+    samples: int = Field(gt=0, le=10_000_000, description="samples per grid point")
+    seed: int = Field(0, ge=0)
+    grid: dict[str, list[Any] | Scale] = {}
+    random: dict[str, Distribution] = {}
+    chunk: int = Field(1024, gt=0, le=1_048_576, description="samples per stored chunk and device call")
+    lanes: int = Field(64, gt=0, le=1_048_576, description="compiled vmap width: results are bitwise "
+                       "identical for any chunk size and device count at a fixed lanes")
+    name: str = "sweep"
+
+    @field_validator("grid")
+    @classmethod
+    def _no_empty_axis(cls, grid):
+        for k, v in grid.items():
+            vals = v.scale if isinstance(v, Scale) else v
+            if len(vals) == 0:
+                raise ValueError(f"{k}: empty axis (give at least one value)")
+        return grid
+
+
+class Sweep:
+    """A validated sweep: the spec, its base config and the grid's configs."""
+
+    def __init__(self, spec: SweepSpec, base_raw: dict, path: Path | None):
+        self.spec = spec
+        self.path = path
+        self.base_raw = base_raw
+        self.base = validate(base_raw, spec.overrides)
+        self.axes = list(spec.grid)
+        self.points = self._grid_points()
+        self.configs = [self._point_config(p) for p in self.points]
+        statics = {self._statics(c) for c in self.configs}
+        if len(statics) > 1:
+            raise ConfigError("grid: an axis changes a static size or choice (vehicle count, solver, rates, "
+                              "shape, duration); run one sweep per value")
+        for key, dist in spec.random.items():
+            if key == "contacts.offsets":
+                if not isinstance(dist, Disc):
+                    raise ConfigError("random.contacts.offsets: use {disc: FRACTION}")
+            elif key not in RANDOM_GAIN_PATHS:
+                raise ConfigError(f"random.{key}: unknown parameter path; random axes take "
+                                  f"contacts.offsets or one of {sorted(RANDOM_GAIN_PATHS)}")
+            elif isinstance(dist, Disc):
+                raise ConfigError(f"random.{key}: disc is only for contacts.offsets")
+
+    @staticmethod
+    def _statics(cfg):
+        return (cfg.vehicles.count, cfg.allocation.solver, cfg.rates.physics_dt, cfg.rates.control_every,
+                cfg.object.shape, cfg.flight.duration, cfg.precision)
+
+    def _grid_points(self) -> list[dict[str, Any]]:
+        points = [{}]
+        for key, axis in self.spec.grid.items():
+            vals = [{"scale": s} for s in axis.scale] if isinstance(axis, Scale) else list(axis)
+            points = [{**p, key: v} for p in points for v in vals]
+        return points
+
+    def _point_config(self, point: dict[str, Any]):
+        over = dict(self.spec.overrides)
+        raw = json.loads(self.base.model_dump_json())
+        for key, v in point.items():
+            if isinstance(v, dict) and "scale" in v:
+                node = raw
+                for part in key.split("."):
+                    if not isinstance(node, dict) or part not in node:
+                        raise ConfigError(f"grid.{key}: unknown parameter path in the scenario")
+                    node = node[part]
+                if isinstance(node, (list, tuple)):
+                    v = [x * v["scale"] for x in node]
+                elif isinstance(node, (int, float)) and not isinstance(node, bool):
+                    v = node * v["scale"]
+                else:
+                    raise ConfigError(f"grid.{key}: scale needs a number or a list of numbers")
+            over[key] = v
+        try:
+            return validate(raw, over)
+        except ConfigError as e:
+            first = str(e).splitlines()[0]
+            known = _known_path(raw, list(point))
+            if known is not None:
+                raise ConfigError(f"grid.{known}: unknown parameter path in the scenario") from None
+            raise ConfigError(f"grid {point}: {first}") from None
+
+    @property
+    def n_points(self) -> int:
+        return len(self.points)
+
+    @property
+    def total(self) -> int:
+        return self.n_points * self.spec.samples
+
+    def fingerprint(self) -> str:
+        """Hash of everything that determines the results (the chunk size does not)."""
+        body = {"spec": json.loads(self.spec.model_dump_json(exclude={"chunk"})),
+                "base": json.loads(self.base.model_dump_json())}
+        return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _known_path(raw: dict, keys: list[str]) -> str | None:
+    """The first key whose dotted path does not exist in the scenario, or None."""
+    for key in keys:
+        node = raw
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                return key
+            node = node[part]
+    return None
+
+
+def load_sweep(path: str | Path, chunk: int | None = None, lanes: int | None = None) -> Sweep:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such sweep file")
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: top level must be a mapping")
+    if chunk is not None:
+        raw["chunk"] = chunk
+    if lanes is not None:
+        raw["lanes"] = lanes
+    try:
+        spec = SweepSpec.model_validate(raw)
+    except ValidationError as err:
+        raise ConfigError(_format(err)) from None
+    base_path = (path.parent / spec.base).resolve()
+    if not base_path.is_file():
+        raise ConfigError(f"base: no such scenario file {spec.base!r} (relative to {path.parent})")
+    base_raw = yaml.safe_load(base_path.read_text()) or {}
+    load_config(base_path)  # the base itself must be valid
+    for key in spec.overrides:
+        if _known_path(json.loads(validate(base_raw).model_dump_json()), [key]) is not None:
+            raise ConfigError(f"overrides.{key}: unknown parameter path in the scenario")
+    for key in spec.grid:
+        if _known_path(json.loads(validate(base_raw).model_dump_json()), [key]) is not None:
+            raise ConfigError(f"grid.{key}: unknown parameter path in the scenario")
+    return Sweep(spec, base_raw, path)
+
+
+__all__ = ["ConfigError", "Sweep", "SweepSpec", "load_sweep", "RANDOM_GAIN_PATHS", "_set_dotted"]

@@ -1,0 +1,81 @@
+"""Results on disk: one Parquet file per chunk, written atomically, a manifest
+that pins the sweep, and a merge into ``results.parquet`` at the end.
+
+A chunk file exists under its final name only once completely written
+(``os.replace`` of a temporary); a chunk that does not read back with the
+expected sample indices is treated as missing and redone.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+MANIFEST = "sweep.json"
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp.{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def chunk_path(out: Path, index: int) -> Path:
+    return out / "chunks" / f"chunk_{index:06d}.parquet"
+
+
+def write_chunk(out: Path, index: int, frame: pd.DataFrame) -> None:
+    path = chunk_path(out, index)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.{os.getpid()}")
+    frame.to_parquet(tmp, index=False)
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def read_chunk(out: Path, index: int, expect: np.ndarray) -> pd.DataFrame | None:
+    """The chunk's rows if present and intact (sample indices == expect), else None."""
+    path = chunk_path(out, index)
+    if not path.is_file():
+        return None
+    try:
+        frame = pd.read_parquet(path)
+    except Exception:  # noqa: BLE001 - any unreadable file is a corrupt chunk
+        return None
+    if "sample" not in frame or not np.array_equal(frame["sample"].to_numpy(), expect):
+        return None
+    return frame
+
+
+def check_manifest(out: Path, manifest: dict) -> None:
+    """Create the manifest, or refuse an output folder that holds a different sweep."""
+    from cooptele.config.load import ConfigError
+
+    path = out / MANIFEST
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            old = {}
+        if old.get("fingerprint") != manifest["fingerprint"]:
+            raise ConfigError(
+                f"--out {out}: this folder holds a different sweep ({old.get('name', '?')}, "
+                f"fingerprint {old.get('fingerprint', '?')}); choose another folder or delete it"
+            )
+        return
+    if out.exists() and any(p for p in out.iterdir() if not p.name.startswith(".")):
+        raise ConfigError(f"--out {out}: folder is not empty and holds no sweep; choose another folder")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(manifest, indent=2))

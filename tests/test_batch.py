@@ -1,0 +1,152 @@
+"""Batch engine: resumable after a real kill, deterministic over chunk size and
+device count, bad sweep input refused before compute, shipped sweeps run."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from cooptele.batch import load_sweep, run
+from cooptele.batch.store import chunk_path
+from cooptele.config import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+CI_SWEEP = ROOT / "configs/sweeps/offsets_ci.yaml"
+
+
+def _cli(args, devices=1, **kw):
+    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
+    return subprocess.Popen([sys.executable, "-m", "cooptele.cli", *args], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def _results(out: Path) -> pd.DataFrame:
+    return pd.read_parquet(out / "results.parquet")
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted run, in process."""
+    out = tmp_path_factory.mktemp("ref") / "ref"
+    return run(load_sweep(CI_SWEEP), out)
+
+
+def test_results_have_one_row_per_sample_with_parameters_and_flags(reference):
+    res = reference
+    assert list(res["sample"]) == list(range(8))
+    for col in ("offset0_t_m", "offset2_z_m", "max_position_error_m", "violation_fraction.peel", "failed",
+                "diverged", "allocation_not_converged"):
+        assert col in res
+    off = res[[c for c in res.columns if c.startswith("offset")]].to_numpy().reshape(8, 3, 2)
+    assert np.all(np.linalg.norm(off, axis=-1) <= 0.1 * 0.30 + 1e-12)
+    assert np.all(np.linalg.norm(off, axis=-1) > 0)
+
+
+def test_chunk_size_does_not_change_results(reference, tmp_path):
+    res = run(load_sweep(CI_SWEEP, chunk=3), tmp_path / "c3")
+    pd.testing.assert_frame_equal(res, reference, check_exact=True)
+
+
+DEVICE_RTOL = 1e-12  # see docs/performance.md: XLA:CPU compiles the per-device program
+# differently when the host is split into several devices (last-ulp differences)
+
+
+def test_forced_device_counts_give_the_same_results(reference, tmp_path):
+    procs = {k: _cli(["sweep", str(CI_SWEEP), "--out", str(tmp_path / f"d{k}")], devices=k) for k in (1, 2, 4)}
+    got = {}
+    for k, p in procs.items():
+        _, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err
+        got[k] = _results(tmp_path / f"d{k}")
+    # one device in another process: bitwise the in-process run
+    pd.testing.assert_frame_equal(got[1], reference, check_exact=True)
+    for k in (2, 4):
+        # same rows, same flags and integer counts exactly; floats to the last few ulps
+        pd.testing.assert_frame_equal(got[k], reference, check_exact=False, rtol=DEVICE_RTOL, atol=0.0)
+        ints = [c for c in reference.columns if reference[c].dtype.kind in "biu"]
+        pd.testing.assert_frame_equal(got[k][ints], reference[ints], check_exact=True)
+
+
+def test_resume_after_kill_equals_uninterrupted_run(reference, tmp_path):
+    out = tmp_path / "killed"
+    p = _cli(["sweep", str(CI_SWEEP), "--out", str(out), "--chunk", "2"], start_new_session=True)
+    deadline = time.time() + 300
+    while not chunk_path(out, 0).exists():
+        assert p.poll() is None, p.communicate()[1]
+        assert time.time() < deadline
+        time.sleep(0.2)
+    os.killpg(p.pid, signal.SIGKILL)  # a real kill, mid-run
+    p.wait()
+    assert not (out / "results.parquet").exists()
+    done = sorted((out / "chunks").glob("chunk_*.parquet"))
+    assert 1 <= len(done) < 4
+    # a corrupt chunk left behind is detected and redone
+    chunk_path(out, 3).write_bytes(b"not parquet")
+    p = _cli(["sweep", str(CI_SWEEP), "--out", str(out), "--chunk", "2"])
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err
+    pd.testing.assert_frame_equal(_results(out), reference, check_exact=True)
+
+
+def _write(tmp_path, body: dict) -> Path:
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({"base": str(ROOT / "configs/paper.yaml"), "samples": 4, **body}))
+    return path
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        ({"grid": {"gains.epsilon": []}}, "grid.gains.epsilon: empty axis"),
+        ({"grid": {"gains.epsilonn": [1.0]}}, "grid.gains.epsilonn: unknown parameter path"),
+        ({"random": {"vehicles.masss": {"uniform": [1, 2]}}}, "random.vehicles.masss: unknown parameter path"),
+        ({"samples": 0}, "samples: Input should be greater than 0"),
+        ({"samples": -5}, "samples: Input should be greater than 0"),
+        ({"random": {"gains.epsilon": {"uniform": [2.0, 1.0]}}}, "random.gains.epsilon.uniform: need finite low < high"),
+        ({"random": {"gains.epsilon": {"normal": [1.0, -1.0]}}}, "random.gains.epsilon.normal: std must be > 0"),
+        ({"random": {"gains.epsilon": {"beta": [1, 2]}}}, "random.gains.epsilon: expected one of"),
+        ({"grid": {"gains.epsilon": [-1.0]}}, "grid {'gains.epsilon': -1.0}: gains.epsilon: Input should be greater than or equal to 0"),
+        ({"grid": {"vehicles.count": [3, 4]}}, "grid: an axis changes a static size"),
+    ],
+)
+def test_bad_sweep_input_refused_with_one_clear_line(tmp_path, body, message):
+    with pytest.raises(ConfigError) as e:
+        load_sweep(_write(tmp_path, body))
+    assert message in str(e.value), str(e.value)
+
+
+def test_output_folder_of_a_different_sweep_is_refused(reference, tmp_path):
+    out = tmp_path / "o"
+    run(load_sweep(CI_SWEEP), out)
+    other = _write(tmp_path, {"overrides": {"flight.duration": 1.0}, "chunk": 4, "lanes": 2})
+    with pytest.raises(ConfigError, match=r"this folder holds a different sweep"):
+        run(load_sweep(other), out)
+    p = _cli(["sweep", str(other), "--out", str(out)])
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 2 and "holds a different sweep" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("name, points", [("epsilon_ci", 6), ("kp_kd_ci", 9)])
+def test_shipped_grid_sweeps_run_with_summary_per_point(tmp_path, name, points):
+    sw = load_sweep(ROOT / f"configs/sweeps/{name}.yaml")
+    assert sw.n_points == points
+    res = run(sw, tmp_path / name)
+    summ = pd.read_csv(tmp_path / name / "summary.csv")
+    assert len(summ) == points and len(res) == points * sw.spec.samples
+    assert {"failure_rate", "max_position_error_m.mean", "max_position_error_m.q95"} <= set(summ.columns)
+    # common random numbers: draw j has the same offsets at every grid point
+    off = res.groupby("draw")["offset0_t_m"].nunique()
+    assert (off == 1).all()
+    assert (tmp_path / name / "versions.json").exists()
+
+
+def test_shipped_full_size_sweeps_validate():
+    for name, total in (("offsets_mc", 4096), ("epsilon", 6 * 256), ("kp_kd", 9 * 128)):
+        assert load_sweep(ROOT / f"configs/sweeps/{name}.yaml").total == total
