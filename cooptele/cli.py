@@ -191,9 +191,10 @@ def sweep(
     Console().print(f"wrote {out}/results.parquet, summary.csv, summary.json, versions.json", highlight=False)
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(app())
-
 from cooptele import mission_cli  # noqa: E402
 
 mission_cli.register(app)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(app())

@@ -12,6 +12,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from cooptele.config.master_schema import EnvironmentConfig, FeedbackConfig, MasterConfig, OperatorConfig
+
 Vec3 = tuple[float, float, float]
 Vec6 = tuple[float, float, float, float, float, float]
 
@@ -196,6 +198,11 @@ class ScenarioConfig(_Strict):
     initial: InitialConfig = InitialConfig()
     reference: ReferenceConfig = ReferenceConfig()
     flight: FlightConfig = FlightConfig()
+    # The teleoperated mission (issue 4): haptic device, feedback, obstacles, operators.
+    master: MasterConfig = MasterConfig()
+    feedback: FeedbackConfig = FeedbackConfig()
+    environment: EnvironmentConfig = EnvironmentConfig()
+    operator: OperatorConfig = OperatorConfig()
 
     @model_validator(mode="after")
     def _per_contact_lengths(self):

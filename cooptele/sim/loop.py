@@ -151,7 +151,9 @@ def control_period(model, params: FlightParams, grasp: Grasp, carry: Carry, k, r
     pos_err = so3.safe_norm(e_p, 1e-9)  # finite gradient at zero error
     att_err = so3.rotation_angle(ref.R.T @ s.R)
     healthy = carry.ok & _finite((d_end.qpos, d_end.qvel)) & (pos_err < params.divergence_error)
-    data = jax.tree.map(lambda new, old: jnp.where(healthy, new, old), d_end, d0)
+    # freeze a diverged sample: its state (qpos, qvel, time) stays at the last healthy step
+    keep = lambda new, old: jnp.where(healthy, new, old)  # noqa: E731
+    data = d_end.replace(qpos=keep(d_end.qpos, d0.qpos), qvel=keep(d_end.qvel, d0.qvel), time=keep(d_end.time, d0.time))
     acc = mx.update(
         carry.acc, healthy, k, pos_err, att_err, chi, n_sat, jnp.max(thrust), info.status != Status.CONVERGED
     )

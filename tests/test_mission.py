@@ -1,0 +1,119 @@
+"""The teleoperated mission: completion, failure isolation in one vmapped batch,
+feedback on/off as a traced weight, gradients, and a CI-sized study."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from cooptele.master import operator as op
+from cooptele.sim import mission as ms
+
+from helpers import PAPER, paper_cfg, paper_setup
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _mean_subject(cfg, mp):
+    s = op.mean_subject(cfg.operator.to_params(mp.env))
+    return jax.tree.map(lambda x: x.astype(jnp.float64) if jnp.issubdtype(x.dtype, jnp.floating) else x, s)
+
+
+def _rows(trees):
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+@pytest.fixture(scope="module")
+def world():
+    cfg = paper_cfg()
+    return cfg, paper_setup(1.0)
+
+
+def test_default_operator_completes_while_a_sample_driven_into_the_box_fails(world):
+    cfg, s = world
+    mp = ms.mission_params(cfg, time_limit=40.0)
+    good = _mean_subject(cfg, mp)
+    # A subject whose route runs straight through the box to the target.
+    bad = good.replace(waypoints=jnp.stack([mp.env.start, (mp.env.start + mp.env.target) / 2,
+                                            (mp.env.start + mp.env.target) / 2, mp.env.target]))  # fmt: skip
+    cohort = ms.Cohort(sample=_rows([s.sample(), s.sample()]), subject=_rows([good, bad]),
+                       key=jax.random.split(jax.random.PRNGKey(0), 2))  # fmt: skip
+    fbp = ms.stack_feedback([mp.feedback, ms.feedback_off(mp.feedback)])
+    met = jax.device_get(ms.BatchRunner(s, mp, segment=1000).run(cohort, fbp))
+    # Row 0: the default operator with feedback completes, without touching anything.
+    assert ms.Outcome(int(met.outcome[0])) == ms.Outcome.COMPLETED
+    assert bool(met.completed[0]) and not bool(met.collided[0]) and not bool(met.diverged[0])
+    assert 20.0 < float(met.t_f_s[0]) < 40.0, met.t_f_s
+    assert float(met.final_distance_m[0]) < 0.12 and float(met.min_clearance_m[0]) > 0.0
+    assert abs(float(met.flight.flown_time_s[0]) - float(met.t_f_s[0])) < 0.02  # metrics stop at t_f
+    assert float(met.flight.tracking_performance_m[0]) < 0.3
+    # Row 1: flagged as collided with the box, with its time and place; frozen there.
+    assert ms.Outcome(int(met.outcome[1])) == ms.Outcome.COLLIDED
+    assert bool(met.collided[1]) and not bool(met.completed[1]) and np.isnan(met.t_f_s[1])
+    assert 0.0 < float(met.collision_time_s[1]) < 10.0
+    assert ms.obstacle_names(cfg)[int(met.collision_obstacle[1])] == "box0"
+    point = np.asarray(met.collision_point_m[1])
+    box_face_x = -2.0 + 1.5
+    assert abs(point[0] - box_face_x) < 0.1 and abs(point[1]) < 3.0, point
+    assert ms.part_names(cfg)[int(met.collision_part[1])]  # a named part
+    assert float(met.min_clearance_m[1]) <= 0.0
+    assert abs(float(met.flown_time_s[1]) - float(met.collision_time_s[1])) < 2e-3
+
+
+def test_feedback_on_off_in_one_batch_identical_when_all_weights_zero(world):
+    cfg, s = world
+    mp = ms.mission_params(cfg, time_limit=0.6)
+    subj = _mean_subject(cfg, mp)
+    cohort = ms.Cohort(sample=_rows([s.sample()] * 3), subject=_rows([subj] * 3),
+                       key=jnp.stack([jax.random.PRNGKey(4)] * 3))  # fmt: skip
+    off_a = ms.feedback_off(mp.feedback)
+    off_b = ms.feedback_off(mp.feedback.replace(k_1=3 * mp.feedback.k_1, k_h=0.5 * mp.feedback.k_h,
+                                                f_o_max=jnp.asarray(9.0)))  # fmt: skip
+    fbp = ms.stack_feedback([off_a, off_b, mp.feedback])
+    met = jax.device_get(ms.BatchRunner(s, mp, segment=60).run(cohort, fbp))
+    for leaf in jax.tree.leaves(met):
+        np.testing.assert_array_equal(np.asarray(leaf)[0], np.asarray(leaf)[1])
+    # ...while the weights, not the gains, are what switch the feedback.
+    assert float(met.mean_feedback_force_N[0]) < 1e-9 and float(met.mean_feedback_force_N[2]) > 0.1
+    assert float(met.flight.tracking_performance_m[2]) != float(met.flight.tracking_performance_m[0])
+
+
+def test_gradient_of_smooth_mission_loss_wrt_feedback_gain_and_kp_is_finite(world):
+    cfg, s = world
+    mp = ms.mission_params(cfg, time_limit=2.0)
+    subj = _mean_subject(cfg, mp)
+    key = jax.random.PRNGKey(1)
+
+    def loss(theta):
+        k1, kp = theta
+        m = mp.replace(feedback=mp.feedback.replace(k_1=k1 * jnp.ones(3)))
+        p = s.params.replace(gains=s.params.gains.replace(kp=s.params.gains.kp.at[:3].set(kp)))
+        met, _ = ms.fly_mission(s.model, p, m, s.sample(), subj, key, record=False)
+        return (met.flight.loss_tracking + met.loss_distance + met.loss_clearance
+                - met.smooth_completion + 1e-3 * met.effort_sq_N2s)  # fmt: skip
+
+    theta = (jnp.asarray(6.0), jnp.asarray(9.0))
+    val, g = jax.jit(jax.value_and_grad(loss))(theta)
+    g = np.asarray(jnp.stack(g))
+    assert np.isfinite(float(val)) and np.all(np.isfinite(g)), g
+    assert np.all(np.abs(g) > 0), g
+
+
+def test_study_cli_tiny(tmp_path):
+    from cooptele.cli import app
+
+    out = tmp_path / "study"
+    res = CliRunner().invoke(app, ["study", str(ROOT / PAPER), "--subjects", "2", "--chunk", "2", "--time-limit", "0.5",
+                                   "--segment", "0.5", "--out", str(out)])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    table = json.loads((out / "table.json").read_text())
+    assert table["ours"]["on"]["subjects"] == 2 and table["ours"]["off"]["subjects"] == 2
+    assert table["paper"]["on"]["t_f"] == [26.88, 5.21]
+    rows = (out / "subjects.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 4
+    assert "Table I" in (out / "table.md").read_text()
