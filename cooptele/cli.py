@@ -148,6 +148,12 @@ def sweep(
     process_id: Annotated[int, typer.Option(help="multi-host: this process's index")] = 0,
 ) -> None:
     """Run a sweep / Monte Carlo batch; killed runs resume with the same command."""
+    import jax
+
+    if coordinator:  # before anything touches a JAX backend
+        jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
+        num_processes, process_id = jax.process_count(), jax.process_index()
+        jax.config.update("jax_default_device", jax.local_devices()[0])  # each host computes on its own devices
     from cooptele.batch import load_sweep, run
     from cooptele.config import ConfigError
 
@@ -157,12 +163,7 @@ def sweep(
         for line in str(e).splitlines():
             err.print(f"[red]config error[/red] {line}", highlight=False)
         raise typer.Exit(2) from None
-    import jax
-
     jax.config.update("jax_enable_x64", sw.base.precision == "float64")
-    if coordinator:
-        jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
-        num_processes, process_id = jax.process_count(), jax.process_index()
     cols = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
             TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn())
     t0 = time.perf_counter()

@@ -150,3 +150,19 @@ def test_shipped_grid_sweeps_run_with_summary_per_point(tmp_path, name, points):
 def test_shipped_full_size_sweeps_validate():
     for name, total in (("offsets_mc", 4096), ("epsilon", 6 * 256), ("kp_kd", 9 * 128)):
         assert load_sweep(ROOT / f"configs/sweeps/{name}.yaml").total == total
+
+
+def test_two_local_processes_through_jax_distributed(reference, tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "mh"
+    procs = [_cli(["sweep", str(CI_SWEEP), "--out", str(out), "--coordinator", f"127.0.0.1:{port}",
+                   "--num-processes", "2", "--process-id", str(i)]) for i in (0, 1)]
+    for p in procs:
+        _, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err[-3000:]
+    assert len(list((out / "chunks").glob("chunk_*.parquet"))) == 2  # one chunk per process
+    pd.testing.assert_frame_equal(_results(out), reference, check_exact=True)

@@ -187,7 +187,7 @@ def versions() -> dict:
 
 
 def run(sweep: Sweep, out: Path, *, process_index: int = 0, process_count: int = 1,
-        progress=None, devices=None) -> pd.DataFrame | None:
+        progress=None, devices=None, merge_timeout: float = 86400.0) -> pd.DataFrame | None:
     """Run (or resume) a sweep into ``out``; returns the merged results on the merging process."""
     out = Path(out)
     manifest = {"name": sweep.spec.name, "fingerprint": sweep.fingerprint(), "total_samples": sweep.total,
@@ -210,7 +210,13 @@ def run(sweep: Sweep, out: Path, *, process_index: int = 0, process_count: int =
             progress.advance(len(g), time.perf_counter() - t0)
     if process_index != 0:
         return None
-    return merge(sweep, out)
+    res = merge(sweep, out)
+    waited = 0.0
+    while res is None and process_count > 1 and waited < merge_timeout:
+        time.sleep(1.0)  # the other processes are still writing their chunks
+        waited += 1.0
+        res = merge(sweep, out)
+    return res
 
 
 def merge(sweep: Sweep, out: Path) -> pd.DataFrame | None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -45,7 +46,7 @@ def setup(cfg, duration: float | None = None) -> Setup:
     mj_model = mjcf.build_model(cfg, nominal)
     ids = [mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_BODY, i) for i in tool_body_ids(cfg.vehicles.count)]
     assert ids == [f"tool{i}" for i in range(cfg.vehicles.count)], ids
-    model = mjx.put_model(mj_model, impl="jax")
+    model = mjx.put_model(mj_model, device=jax.local_devices()[0], impl="jax")  # this host's device
     params = flight_params(cfg, dtype)
     t_c = cfg.rates.physics_dt * cfg.rates.control_every
     steps = int(math.ceil((duration or cfg.flight.duration) / t_c))
