@@ -133,7 +133,7 @@ def test_output_folder_of_a_different_sweep_is_refused(reference, tmp_path):
     assert p.returncode == 2 and "holds a different sweep" in err and "Traceback" not in err
 
 
-@pytest.mark.parametrize("name, points", [("epsilon_ci", 6), ("kp_kd_ci", 9)])
+@pytest.mark.parametrize("name, points", [("epsilon_ci", 6), ("kp_kd_ci", 4)])
 def test_shipped_grid_sweeps_run_with_summary_per_point(tmp_path, name, points):
     sw = load_sweep(ROOT / f"configs/sweeps/{name}.yaml")
     assert sw.n_points == points
