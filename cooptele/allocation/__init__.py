@@ -1,9 +1,9 @@
 """Force allocation (9)-(16): one interface, solvers chosen by config."""
 
-from cooptele.allocation import closed_form
+from cooptele.allocation import closed_form, ipm
 from cooptele.allocation.problem import AllocationInfo, AllocationProblem, Status
 
-SOLVERS = {"closed_form": closed_form.allocate}
+SOLVERS = {"closed_form": closed_form.allocate, "ipm": ipm.allocate}
 
 
 def allocate(params, prob):

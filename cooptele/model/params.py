@@ -70,6 +70,7 @@ class TeamModel:
       inertia: (3, 3) kg m^2 about the object CoM.
       grasp: nominal Grasp.
       G: (6, 3n) grasp matrix (3); G_pinv: (3n, 6) its Moore-Penrose inverse.
+      null: (3n, 3n - 6) orthonormal basis of G's null space (the internal forces).
     """
 
     mass: jax.Array
@@ -78,6 +79,7 @@ class TeamModel:
     grasp: Grasp
     G: jax.Array
     G_pinv: jax.Array
+    null: jax.Array
 
 
 @pytree_dataclass
@@ -111,7 +113,8 @@ def team_model(m_o, j_o_diag, m_v, grasp: Grasp) -> TeamModel:
     )
     g = geometry.grasp_matrix(r)
     g_pinv = g.T @ jnp.linalg.inv(g @ g.T)
-    return TeamModel(mass=mass, com=com, inertia=j, grasp=grasp, G=g, G_pinv=g_pinv)
+    null = jnp.linalg.svd(g, full_matrices=True)[2][6:].T  # once per sample, outside the loop
+    return TeamModel(mass=mass, com=com, inertia=j, grasp=grasp, G=g, G_pinv=g_pinv, null=null)
 
 
 def flight_params(cfg, dtype=None) -> FlightParams:

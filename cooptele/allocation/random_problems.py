@@ -1,0 +1,231 @@
+"""The allocation (9)-(16) as a :class:`~cooptele.allocation.socp.ConeProgram`, and random instances.
+
+Shared by tests/test_socp.py and experiments/bench_allocation.py.
+
+Variables f = [f_1; ...; f_n] (object frame). Slack rows, in this order
+(``allocation_dims(n)``):
+
+- linear, 5 per vehicle, vehicle-major: lower thrust u_i^T f_i >= f_min
+  (linearised (10)); fragility n_i^T d_i >= -f_frag (11); pull-off
+  n_i^T d_i <= k (12); twist +-n_i^T tau_i <= mu_t N_i (12, two rows);
+- SOC dim 4, 2 per vehicle: joint cone |f_i| <= a_i^T f_i / cos(gamma) (9),
+  thrust |f_i| <= f_max (10);
+- SOC dim 3, 2 per vehicle: slip |(t_i, o_i)^T d_i| <= mu_s N_i, peel
+  |(t_i, o_i)^T tau_i| <= r_d N_i (12);
+
+with d_i = f_i - w_i, tau_i = r_b,i x d_i, N_i = k - n_i^T d_i. Cost (15):
+P = (1 + 2 eps) I, q = -2 eps f_prev. Equality (14): [I ... I; S(r_1) ... S(r_n)] f = f_E.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cooptele.allocation.socp import ConeDims, ConeProgram, Elimination, elimination_from_nullspace
+from cooptele.struct import pytree_dataclass
+
+HOVER_MASS = 4.5  # kg, object + 3 vehicles
+GRAVITY = 9.81
+
+
+@pytree_dataclass
+class Limits:
+    """Scalar limits of (9)-(12) (N, m, -)."""
+
+    f_max: jax.Array
+    f_min: jax.Array
+    cos_gamma: jax.Array
+    k: jax.Array
+    mu_s: jax.Array
+    mu_t: jax.Array  # m
+    r_d: jax.Array  # m
+    f_frag: jax.Array
+
+
+def default_limits(dtype=jnp.float64) -> Limits:
+    c = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    return Limits(
+        f_max=c(28.0),
+        f_min=c(2.0),
+        cos_gamma=c(np.cos(np.deg2rad(40.0))),
+        k=c(150.0),
+        mu_s=c(0.6),
+        mu_t=c(0.02),
+        r_d=c(0.05),
+        f_frag=c(50.0),
+    )
+
+
+def allocation_dims(n: int = 3) -> ConeDims:
+    return ConeDims(n_lin=5 * n, soc=(4,) * (2 * n) + (3,) * (2 * n))
+
+
+def skew(r):
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    o = jnp.zeros_like(x)
+    return jnp.stack([jnp.stack([o, -z, y], -1), jnp.stack([z, o, -x], -1), jnp.stack([-y, x, o], -1)], -2)
+
+
+def wrench_map(r):
+    """G of (14): (6, 3n) from vehicle positions r (n, 3)."""
+    n = r.shape[0]
+    top = jnp.tile(jnp.eye(3, dtype=r.dtype), (1, n))
+    bottom = jnp.concatenate(list(skew(r)), axis=1)
+    return jnp.concatenate([top, bottom], axis=0)
+
+
+def allocation_program(r, t, o, nrm, r_b, w, a, u, f_E, f_prev, eps, lim: Limits) -> ConeProgram:
+    """ConeProgram of (16) for one step; per-vehicle arrays are (n, 3), f_prev (n, 3)."""
+    n = r.shape[0]
+    dt = r.dtype
+    eye = jnp.eye(3, dtype=dt)
+    z3 = jnp.zeros(3, dt)
+    lin_G, lin_h, c4_G, c4_h, c3_G, c3_h = [], [], [], [], [], []
+    for i in range(n):
+        ni, ti, oi, wi, rbi = nrm[i], t[i], o[i], w[i], r_b[i]
+        c = jnp.cross(ni, rbi)  # n^T (r_b x d) = c^T d
+        plus, minus = c + lim.mu_t * ni, -c + lim.mu_t * ni
+        lin_G.append(jnp.stack([-u[i], -ni, ni, plus, minus]))
+        lin_h.append(
+            jnp.stack([-lim.f_min, lim.f_frag - ni @ wi, lim.k + ni @ wi, lim.mu_t * lim.k + plus @ wi, lim.mu_t * lim.k + minus @ wi])
+        )
+        c4_G += [-jnp.concatenate([a[i][None] / lim.cos_gamma, eye]), -jnp.concatenate([z3[None], eye])]
+        c4_h += [jnp.zeros(4, dt), jnp.concatenate([lim.f_max[None], z3])]
+        ct, co = jnp.cross(ti, rbi), jnp.cross(oi, rbi)
+        c3_G += [jnp.stack([lim.mu_s * ni, -ti, -oi]), jnp.stack([lim.r_d * ni, -ct, -co])]
+        c3_h += [
+            jnp.stack([lim.mu_s * (lim.k + ni @ wi), -ti @ wi, -oi @ wi]),
+            jnp.stack([lim.r_d * (lim.k + ni @ wi), -ct @ wi, -co @ wi]),
+        ]
+
+    def place(blocks, per):
+        """Stack per-vehicle (rows, 3) blocks into (rows_total, 3n)."""
+        rows = []
+        for j, blk in enumerate(blocks):
+            i = j // per
+            rows.append(jnp.concatenate([jnp.zeros((blk.shape[0], 3 * i), dt), blk, jnp.zeros((blk.shape[0], 3 * (n - i - 1)), dt)], 1))
+        return jnp.concatenate(rows, 0)
+
+    G = jnp.concatenate([place(lin_G, 1), place(c4_G, 2), place(c3_G, 2)], 0)
+    h = jnp.concatenate([jnp.concatenate(lin_h), jnp.concatenate(c4_h), jnp.concatenate(c3_h)])
+    return ConeProgram(
+        P=(1.0 + 2.0 * eps) * jnp.eye(3 * n, dtype=dt),
+        q=-2.0 * eps * f_prev.reshape(-1),
+        A=wrench_map(r),
+        b=f_E,
+        G=G,
+        h=h,
+    )
+
+
+def allocation_elimination(r, f_E) -> Elimination:
+    """Closed-form null space of the wrench map for n = 3: pairwise squeeze modes.
+
+    f_i = e, f_j = -e with e along r_i - r_j exerts no net force or torque."""
+    assert r.shape[0] == 3, "closed form for three vehicles; use socp.eliminate otherwise"
+    cols = []
+    for i, j in ((0, 1), (1, 2), (0, 2)):
+        e = r[i] - r[j]
+        e = e / jnp.sqrt(jnp.sum(e * e))
+        col = jnp.zeros(9, r.dtype).at[3 * i : 3 * i + 3].set(e).at[3 * j : 3 * j + 3].set(-e)
+        cols.append(col)
+    return elimination_from_nullspace(wrench_map(r), f_E, jnp.stack(cols, axis=1))
+
+
+def _unit(v):
+    return v / jnp.sqrt(jnp.sum(v * v, axis=-1, keepdims=True))
+
+
+def sample_allocation(key, n: int = 3, *, infeasible: bool = False, dtype=jnp.float64) -> ConeProgram:
+    """A random, realistic allocation problem (hover of a 4.5 kg system, +-30 % force, +-3 N m).
+
+    infeasible=True asks for a vertical force of 1.1-1.5 x n f_max (beyond capacity)."""
+    ks = jax.random.split(key, 12)
+    U = lambda k, shape, lo, hi: jax.random.uniform(k, shape, dtype, lo, hi)  # noqa: E731
+    lim = default_limits(dtype)
+    theta = 2 * jnp.pi * jnp.arange(n, dtype=dtype) / n + U(ks[0], (n,), -0.2, 0.2)
+    radius = 0.6 + U(ks[1], (n,), -0.05, 0.05)
+    p_c = jnp.stack([radius * jnp.cos(theta), radius * jnp.sin(theta), jnp.full(n, 0.05, dtype)], -1)
+    nrm = _unit(jnp.array([0.0, 0.0, 1.0], dtype) + U(ks[2], (n, 3), -0.15, 0.15))
+    tangent = jnp.stack([-jnp.sin(theta), jnp.cos(theta), jnp.zeros(n, dtype)], -1)
+    t = _unit(tangent - jnp.sum(tangent * nrm, -1, keepdims=True) * nrm)
+    o = jnp.cross(nrm, t)
+    r_b = 0.48 * nrm + U(ks[3], (n, 3), -0.03, 0.03)
+    r = p_c + r_b
+    w = jnp.array([0.0, 0.0, 0.7 * GRAVITY], dtype) + U(ks[4], (n, 3), -0.5, 0.5)
+    hover = HOVER_MASS * GRAVITY
+    force = hover * (jnp.array([0.0, 0.0, 1.0], dtype) + U(ks[5], (3,), -0.3, 0.3))
+    if infeasible:
+        force = force.at[2].set(n * lim.f_max * U(ks[6], (), 1.1, 1.5))
+    f_E = jnp.concatenate([force, U(ks[7], (3,), -3.0, 3.0)])
+    f_prev = jnp.array([0.0, 0.0, hover / n], dtype) + U(ks[8], (n, 3), -2.0, 2.0)
+    eps = U(ks[9], (), 0.05, 1.0)
+    return allocation_program(r, t, o, nrm, r_b, w, nrm, _unit(f_prev), f_E, f_prev, eps, lim)
+
+
+def _cone_slices(dims: ConeDims):
+    offs = np.cumsum((dims.n_lin,) + dims.soc)
+    return [(int(offs[i]), d) for i, d in enumerate(dims.soc)]
+
+
+def plant_active(key, prog: ConeProgram, dims: ConeDims, n_active: int = 2):
+    """Same P, A, G; new q, h so that x* = A^+ b is optimal with ``n_active`` random active cones.
+
+    n_active <= n - p keeps the active set linearly independent (LICQ), so x* is
+    a smooth function of the data; more active cones pin x* to a vertex.
+
+    Active linear rows get s = 0, z > 0; active SOCs get s on the boundary and
+    z = c (|s_1|, -s_1) (strict complementarity, non-degenerate). Inactive rows are
+    pushed inside by a margin. Returns (prog', x*)."""
+    dt = prog.q.dtype
+    k1, k2, k3, k4, k5 = jax.random.split(key, 5)
+    x = prog.A.T @ jnp.linalg.solve(prog.A @ prog.A.T, prog.b)
+    s = prog.h - prog.G @ x
+    m = dims.rows
+    n_cones = dims.n_lin + len(dims.soc)
+    act = jnp.zeros(n_cones, bool).at[jax.random.permutation(k1, n_cones)[:n_active]].set(True)
+    zmag = jax.random.uniform(k2, (m,), dt, 0.5, 2.0)
+    margin = jax.random.uniform(k3, (m,), dt, 0.5, 5.0)
+    s_new, z_new = [], []
+    lin = s[: dims.n_lin]
+    s_new.append(jnp.where(act[: dims.n_lin], 0.0, jnp.maximum(lin, 0.0) + margin[: dims.n_lin]))
+    z_new.append(jnp.where(act[: dims.n_lin], zmag[: dims.n_lin], 0.0))
+    for j, (o, d) in enumerate(_cone_slices(dims)):
+        sc = s[o : o + d]
+        n1 = jnp.sqrt(jnp.sum(sc[1:] ** 2))
+        # active: on the boundary at least 1 away from the vertex (vertex = degenerate)
+        tail = jnp.where(n1 > 1e-6, sc[1:] / jnp.where(n1 > 1e-6, n1, 1.0), jnp.eye(d - 1, dtype=dt)[0])
+        n_on = jnp.maximum(n1, 1.0)
+        on = jnp.concatenate([n_on[None], n_on * tail])
+        sc_on = on
+        inside = sc.at[0].set(jnp.maximum(sc[0], n1) + margin[o])
+        a = act[dims.n_lin + j]
+        s_new.append(jnp.where(a, on, inside))
+        zc = zmag[o] * jnp.concatenate([jnp.ones(1, dt), -tail])
+        del sc_on
+        z_new.append(jnp.where(a, zc, jnp.zeros(d, dt)))
+    s_new, z_new = jnp.concatenate(s_new), jnp.concatenate(z_new)
+    y = 5.0 * jax.random.normal(k4, prog.b.shape, dt)
+    h = prog.G @ x + s_new
+    q = -(prog.P @ x + prog.A.T @ y + prog.G.T @ z_new)
+    del k5
+    return prog.replace(q=q, h=h), x
+
+
+def polyhedral_outer(prog: ConeProgram, dims: ConeDims, facets: int = 8):
+    """Replace every SOC by a polyhedral outer approximation: s_0 >= c_j^T s_1 for unit c_j.
+
+    Q^3: ``facets`` directions evenly spaced on the circle (an octagonal pyramid for 8);
+    Q^4: the 8 directions (+-1, +-1, +-1)/sqrt(3). Returns (prog', ConeDims(n_lin', ()))."""
+    dt = prog.q.dtype
+    ang = 2 * np.pi * np.arange(facets) / facets
+    dirs = {3: np.stack([np.cos(ang), np.sin(ang)], 1), 4: np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) / np.sqrt(3)}
+    Gs, hs = [prog.G[: dims.n_lin]], [prog.h[: dims.n_lin]]
+    for o, d in _cone_slices(dims):
+        C = jnp.asarray(dirs[d], dt)
+        Gs.append(prog.G[o] - C @ prog.G[o + 1 : o + d])
+        hs.append(prog.h[o] - C @ prog.h[o + 1 : o + d])
+    G, h = jnp.concatenate(Gs), jnp.concatenate(hs)
+    return prog.replace(G=G, h=h), ConeDims(n_lin=G.shape[0], soc=())

@@ -1,0 +1,1059 @@
+"""Small dense second-order-cone programs: a batched primal-dual interior-point solver.
+
+Solves one problem (batch it with ``jax.vmap`` or use :func:`solve_batch`)::
+
+    minimise  0.5 x^T P x + q^T x
+    s.t.      A x = b                     (p rows)
+              G x + s = h,  s in K        K = R+^{n_lin} x Q^{d_1} x ... x Q^{d_k}
+
+with Q^d = {s in R^d : s_0 >= |s_{1:}|}. The cone sizes are static (``ConeDims``).
+
+Algorithm (CVXOPT ``coneqp`` / ECOS style):
+
+- **Equality elimination.** x = x_p + N a with A x_p = b and A N = 0
+  (:class:`Elimination`, from :func:`eliminate` or supplied in closed form). The
+  interior-point method then runs on a problem in ``a`` alone, with no
+  equalities: its Newton system is (n - p) x (n - p), 3 x 3 for three vehicles.
+- **Nesterov-Todd scaling.** For each cone, W with W z = W^{-1} s = lambda;
+  for a second-order cone W = beta (2 v v^T - J), v = (wbar + e) / sqrt(2 (wbar_0 + 1)).
+- **Mehrotra predictor-corrector** with sigma = (mu_aff / mu)^3 and a 0.99
+  fraction-to-the-boundary step. A fixed number of iterations in ``lax.scan``;
+  a lane freezes (``jnp.where``) once converged, so lanes stay in step.
+- **Small dense linear algebra unrolled**: Cholesky and triangular solves are
+  Python loops over static indices (no LAPACK call in the batched loop).
+- **Infeasible equalities (elastic phase).** A lane that has not converged
+  after ``iterations`` is re-solved keeping every cone constraint and meeting
+  A x = b in least squares: minimise 0.5 x^T P x + q^T x + rho/2 |A x - b|^2
+  (rho = ``elastic_penalty``), in coordinates x = x_p + N a + R y / sqrt(rho),
+  R = A^+, so the penalty is |y|^2 / 2. Status INFEASIBLE when that solution leaves |A x - b| above
+  ``infeasible_tol``; MAX_ITER otherwise.
+- **Gradients by implicit differentiation** (``jax.custom_vjp``), never by
+  unrolling: the backward pass linearises the KKT conditions with the
+  complementarity relaxed to s o z = kappa e (``kappa`` a setting), at a point
+  reached by ``relax_iterations`` Newton steps from the solution. Reverse mode
+  only (grad, vjp, jacrev).
+
+Convergence (relative, CVXOPT/ECOS style, in the reduced problem): dual and
+primal residuals <= tol times the largest of their terms, and s^T z <= tol
+(1 + |objective|). See ``_converged`` and ``SolverSettings.dual_tol``.
+
+Performance notes: inside the solver every array has a trailing lane axis
+(``solve_batch`` moves the batch there) and all reductions run over the major
+axis or are unrolled, which XLA:CPU vectorises; SOC slack rows are stored
+component-major per cone dimension. ``solve_batch(chunk=...)`` bounds the
+working set (CPU cache) and confines the elastic phase to chunks that need it.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from cooptele.struct import pytree_dataclass, static_field
+
+
+class Status(enum.IntEnum):
+    """Per-lane outcome (same values as ``cooptele.allocation.problem.Status``)."""
+
+    CONVERGED = 0
+    MAX_ITER = 1  # no phase met tol (or elastic phase found |A x - b| small)
+    INFEASIBLE = 2  # A x = b met in least squares only; cones kept
+
+
+@pytree_dataclass
+class ConeDims:
+    """K = R+^{n_lin} x Q^{soc[0]} x ... ; slack rows in that order."""
+
+    n_lin: int = static_field()
+    soc: tuple[int, ...] = static_field(default=())
+
+    @property
+    def rows(self) -> int:
+        return self.n_lin + sum(self.soc)
+
+    @property
+    def degree(self) -> int:
+        return self.n_lin + len(self.soc)
+
+
+@pytree_dataclass
+class ConeProgram:
+    """Dense data of one problem.
+
+    Attributes:
+      P: (n, n) positive semi-definite (only its symmetric part is used).
+      q: (n,)
+      A: (p, n) full row rank.
+      b: (p,)
+      G: (m, n), m = ConeDims.rows.
+      h: (m,)
+    """
+
+    P: jax.Array
+    q: jax.Array
+    A: jax.Array
+    b: jax.Array
+    G: jax.Array
+    h: jax.Array
+
+
+@pytree_dataclass
+class Elimination:
+    """x = x_p + N a parametrises {A x = b}; R = A^T (A A^T)^{-1} (so A R = I).
+
+    Attributes:
+      x_p: (n,) particular solution, A x_p = b.
+      N: (n, n - p) null-space basis, A N = 0 (need not be orthonormal).
+      R: (n, p) right inverse of A.
+    """
+
+    x_p: jax.Array
+    N: jax.Array
+    R: jax.Array
+
+
+@pytree_dataclass
+class SolverSettings:
+    """Static solver settings (hashable; pass by keyword).
+
+    Attributes:
+      iterations: interior-point iterations of the main phase (fixed, lax.scan).
+      tol: absolute tolerance on dual residual, primal residual and mu.
+      elastic: run the elastic phase on lanes the main phase left unconverged.
+      elastic_iterations: iterations of that phase.
+      elastic_penalty: rho of rho/2 |A x - b|^2.
+      infeasible_tol: |A x - b|_2 above which an elastic solution is INFEASIBLE.
+      kappa: complementarity relaxation s o z = kappa e of the gradient.
+      relax_iterations: Newton steps from the solution to the relaxed point.
+      warm_margin: a warm start shifts s = h - G x0 to at least this far inside
+        the cone and sets z = warm_margin * s^{-1}.
+      dual_tol: if set, the dual residual is tested at max(tol, dual_tol): near an
+        SOC boundary the NT-scaled normal equations limit it to ~1e-9 (f64) while
+        x and the gap keep converging.
+      refine: one step of iterative refinement of each Newton solve in the main
+        phase (always on in the elastic phase); keeps the dual residual falling
+        when H = P + G^T W^-2 G becomes ill-conditioned near the solution.
+    """
+
+    iterations: int = static_field(default=20)
+    tol: float = static_field(default=1e-8)
+    elastic: bool = static_field(default=True)
+    elastic_iterations: int = static_field(default=40)
+    elastic_penalty: float = static_field(default=1e6)
+    infeasible_tol: float = static_field(default=1e-3)
+    kappa: float = static_field(default=1e-6)
+    relax_iterations: int = static_field(default=10)
+    warm_margin: float = static_field(default=0.1)
+    refine: bool = static_field(default=True)
+    dual_tol: float | None = static_field(default=None)
+    step_fraction: float = static_field(default=0.99)
+
+
+F64 = SolverSettings()
+F32 = SolverSettings(iterations=20, tol=1e-4, elastic_penalty=1e4, infeasible_tol=1e-2, kappa=1e-4)
+
+
+@pytree_dataclass
+class SolverInfo:
+    """Per-lane diagnostics (values, never exceptions).
+
+    Attributes:
+      status: int32, :class:`Status`.
+      iterations: int32, interior-point steps taken (both phases).
+      primal_res: |G x + s - h|_inf of the reduced problem at exit.
+      dual_res: |reduced stationarity|_inf at exit.
+      gap: s^T z.
+      wrench_residual: |A x - b|_2.
+      cone_violation: max(0, -min eigenvalue of h - G x) over the cones.
+      z: (m,) cone multipliers (slack order of ConeDims).
+    """
+
+    status: jax.Array
+    iterations: jax.Array
+    primal_res: jax.Array
+    dual_res: jax.Array
+    gap: jax.Array
+    wrench_residual: jax.Array
+    cone_violation: jax.Array
+    z: jax.Array
+
+
+# ---------------------------------------------------------------------------
+# Conventions. Inside the solver every per-problem array carries a TRAILING
+# lane axis L (vectors (m, L), matrices (m, k, L), per-lane scalars (L,)): on a
+# CPU each elementwise op then runs over L contiguous lanes (SIMD), and (L,)
+# broadcasts against (..., L) without reshapes. `solve` uses L = 1;
+# `solve_batch` moves the batch axis last (and optionally chunks it).
+
+
+_UNROLL = 4  # up to this size, loops over columns / matrix entries are unrolled (fastest); beyond, compact ops
+
+
+@functools.lru_cache(maxsize=None)
+def _layout(dims: ConeDims):
+    """(perm or None, n_lin, ((d, k), ...)): internal slack order lin | SOCs grouped by dim."""
+    offs = np.cumsum((dims.n_lin,) + dims.soc)
+    order = sorted(set(dims.soc), key=dims.soc.index)
+    perm = list(range(dims.n_lin))
+    groups = []
+    for d in order:
+        idx = [i for i, di in enumerate(dims.soc) if di == d]
+        for c in range(d):  # component-major: row c * k + j is component c of cone j
+            perm += [int(offs[i]) + c for i in idx]
+        groups.append((d, len(idx)))
+    perm = np.asarray(perm, dtype=np.int32)
+    if np.array_equal(perm, np.arange(dims.rows)):
+        perm = None
+    return perm, dims.n_lin, tuple(groups)
+
+
+@functools.lru_cache(maxsize=None)
+def _internal_dims(dims: ConeDims) -> ConeDims:
+    _, n_lin, groups = _layout(dims)
+    return ConeDims(n_lin=n_lin, soc=tuple(d for d, k in groups for _ in range(k)))
+
+
+def _layout_internal(dims: ConeDims):
+    """Layout of a program already permuted to the grouped order."""
+    return _layout(_internal_dims(dims))
+
+
+def _split(v, lay):
+    """(M, L) -> [lin (n_lin, L), (d, k, L) per group (component-major: g[0] are the heads)]."""
+    _, n_lin, groups = lay
+    rest = v.shape[1:]
+    parts, o = [v[:n_lin]], n_lin
+    for d, k in groups:
+        parts.append(v[o : o + d * k].reshape((d, k) + rest))
+        o += d * k
+    return parts
+
+
+def _join(parts):
+    return jnp.concatenate([parts[0]] + [g.reshape((-1,) + g.shape[2:]) for g in parts[1:]], axis=0)
+
+
+def _cone_map(lay, lin_fn, soc_fn, *vs):
+    split = [_split(v, lay) for v in vs]
+    out = [lin_fn(*[s[0] for s in split])]
+    for g in range(1, len(split[0])):
+        out.append(soc_fn(*[s[g] for s in split]))
+    return _join(out)
+
+
+def _jsign(d, dtype):
+    """J = diag(1, -1, ..., -1) as a broadcastable (d, 1, 1) constant."""
+    sg = -np.ones(d)
+    sg[0] = 1.0
+    return jnp.asarray(sg.reshape(d, 1, 1), dtype)
+
+
+def _identity(lay, dtype):
+    """e as an (M, 1) constant."""
+    _, n_lin, groups = lay
+    parts = [np.ones(n_lin)] + [np.concatenate([np.ones(k), np.zeros((d - 1) * k)]) for d, k in groups]
+    return jnp.asarray(np.concatenate(parts)[:, None], dtype)
+
+
+def _norm_tail(g):
+    return jnp.sqrt(jnp.sum(g[1:] ** 2, axis=0))
+
+
+def _min_eig(v, lay):
+    """Smallest eigenvalue per cone, (n_cones, L): s_i (linear), s_0 - |s_1:| (SOC)."""
+    parts = _split(v, lay)
+    return jnp.concatenate([parts[0]] + [g[0] - _norm_tail(g) for g in parts[1:]], axis=0)
+
+
+def _shift_identity(v, t, lay):
+    """v + t e, t per lane (L,)."""
+    return v + _identity(lay, v.dtype) * t
+
+
+def _jordan(u, v, lay):
+    """u o v: u*v (linear); (u^T v, u_0 v_1 + v_0 u_1) (SOC)."""
+
+    def soc(a, b):
+        head = jnp.sum(a * b, axis=0, keepdims=True)
+        return jnp.concatenate([head, a[:1] * b[1:] + b[:1] * a[1:]], axis=0)
+
+    return _cone_map(lay, lambda a, b: a * b, soc, u, v)
+
+
+def _ldiv(lam, r, lay):
+    """Solve lam o c = r for c (L(lam)^{-1} r)."""
+
+    def soc(l, rr):
+        l0, l1, r0, r1 = l[:1], l[1:], rr[:1], rr[1:]
+        det = l0 * l0 - jnp.sum(l1 * l1, axis=0, keepdims=True)
+        c0 = (l0 * r0 - jnp.sum(l1 * r1, axis=0, keepdims=True)) / det
+        return jnp.concatenate([c0, (r1 - c0 * l1) / l0], axis=0)
+
+    return _cone_map(lay, lambda l, rr: rr / l, soc, lam, r)
+
+
+def _jordan_inv(s, lay):
+    """s^{-1}: 1/s (linear); J s / det(s) (SOC)."""
+
+    def soc(u):
+        det = u[0] ** 2 - jnp.sum(u[1:] ** 2, axis=0)
+        return u * _jsign(u.shape[0], u.dtype) / det
+
+    return _cone_map(lay, lambda u: 1.0 / u, soc, s)
+
+
+def _soc_det_sqrt(u):
+    """sqrt(u_0^2 - |u_1|^2) of (d, k, L) groups, as sqrt((u_0 - |u_1|)(u_0 + |u_1|))."""
+    n1 = _norm_tail(u)
+    return jnp.sqrt(jnp.maximum((u[0] - n1) * (u[0] + n1), 0.0))
+
+
+@pytree_dataclass
+class Scaling:
+    """Nesterov-Todd scaling: linear W = diag(w); SOC W = beta (2 v v^T - J)."""
+
+    w: jax.Array  # (n_lin, L)
+    beta: tuple  # (k, L) per group
+    v: tuple  # (d, k, L) per group
+
+
+def _nt_scaling(s, z, lay) -> Scaling:
+    sp, zp = _split(s, lay), _split(z, lay)
+    w = jnp.sqrt(sp[0] / zp[0])
+    betas, vs = [], []
+    for sg, zg in zip(sp[1:], zp[1:]):
+        sn, zn = _soc_det_sqrt(sg), _soc_det_sqrt(zg)
+        sb, zb = sg / sn, zg / zn
+        gamma = jnp.sqrt((1.0 + jnp.sum(sb * zb, axis=0)) / 2.0)
+        wb = (sb + zb * _jsign(zb.shape[0], zb.dtype)) / (2.0 * gamma)
+        v = wb.at[0].add(1.0) / jnp.sqrt(2.0 * (wb[0] + 1.0))
+        betas.append(jnp.sqrt(sn / zn))
+        vs.append(v)
+    return Scaling(w=w, beta=tuple(betas), v=tuple(vs))
+
+
+def _apply(scal: Scaling, u, lay, inverse: bool):
+    """W u or W^{-1} u for u (M, L); a column-major matrix (c, M, L) column by column."""
+    if u.ndim == 3:
+        c, M, L = u.shape
+        if c <= _UNROLL:
+            return jnp.stack([_apply(scal, col, lay, inverse) for col in u])
+        # Many columns (elastic phase): fold them into the lane axis (less to compile).
+        tile = lambda a: jnp.tile(a, (1,) * (a.ndim - 1) + (c,))  # noqa: E731
+        wide = Scaling(w=tile(scal.w), beta=tuple(map(tile, scal.beta)), v=tuple(map(tile, scal.v)))
+        out = _apply(wide, jnp.moveaxis(u, 0, 1).reshape(M, c * L), lay, inverse)
+        return jnp.moveaxis(out.reshape(M, c, L), 1, 0)
+    parts = _split(u, lay)
+    out = [parts[0] / scal.w if inverse else parts[0] * scal.w]
+    for g, ug in enumerate(parts[1:]):
+        beta, v = scal.beta[g], scal.v[g]
+        js = _jsign(v.shape[0], u.dtype)
+        if inverse:
+            v = v * js  # J v
+        vtu = jnp.sum(v * ug, axis=0)
+        r = 2.0 * v * vtu - ug * js
+        out.append(r / beta if inverse else r * beta)
+    return _join(out)
+
+
+def _max_step(lam, d, lay):
+    """Largest t with lam + t d in K, per lane (inf when unbounded); lam strictly inside K."""
+    pl, pd = _split(lam, lay), _split(d, lay)
+    inf = jnp.asarray(jnp.inf, lam.dtype)
+    neg = pd[0] < 0
+    steps = [jnp.min(jnp.where(neg, -pl[0] / jnp.where(neg, pd[0], -1.0), inf), axis=0, initial=float("inf"))]
+    for lg, dg in zip(pl[1:], pd[1:]):
+        # ECOS: rho = P(lam^{-1/2}) d in closed form, t = 1 / (|rho_1| - rho_0).
+        lk = _soc_det_sqrt(lg)
+        lb = lg / lk
+        lbd = lb[0] * dg[0] - jnp.sum(lb[1:] * dg[1:], axis=0)
+        rho0 = lbd / lk
+        fac = (lbd + dg[0]) / (lb[0] + 1.0)
+        rho1 = (dg[1:] - fac * lb[1:]) / lk
+        t = jnp.sqrt(jnp.sum(rho1**2, axis=0)) - rho0
+        steps.append(jnp.min(jnp.where(t > 0, 1.0 / jnp.where(t > 0, t, 1.0), inf), axis=0, initial=float("inf")))
+    return functools.reduce(jnp.minimum, steps)
+
+
+# ---------------------------------------------------------------------------
+# Unrolled small dense linear algebra (static sizes; Python loops unroll).
+
+
+def _chol(H):
+    """Lower Cholesky factor of SPD H (k, k, L) as nested lists of (L,), plus inverse pivots.
+
+    Beyond _UNROLL, a column-oriented (right-looking) factor with (k, k, L) array ops."""
+    k = H.shape[0]
+    eps, tiny = jnp.finfo(H.dtype).eps, jnp.finfo(H.dtype).tiny
+    if k > _UNROLL:
+        A, cols, inv = H, [], []
+        rows = np.arange(k)[:, None]
+        for j in range(k):
+            d = jnp.maximum(A[j, j], eps * jnp.abs(H[j, j]) + tiny)
+            ij = 1.0 / jnp.sqrt(d)
+            col = jnp.where(rows >= j, A[:, j] * ij, 0.0)
+            A = A - col[:, None] * col[None, :]
+            cols.append(col)
+            inv.append(ij)
+        return jnp.stack(cols, axis=1), jnp.stack(inv)
+    L = [[None] * k for _ in range(k)]
+    inv = [None] * k
+    for j in range(k):
+        d = H[j, j]
+        for i in range(j):
+            d = d - L[j][i] ** 2
+        d = jnp.maximum(d, eps * jnp.abs(H[j, j]) + tiny)
+        L[j][j] = jnp.sqrt(d)
+        inv[j] = 1.0 / L[j][j]
+        for i in range(j + 1, k):
+            acc = H[i, j]
+            for t in range(j):
+                acc = acc - L[i][t] * L[j][t]
+            L[i][j] = acc * inv[j]
+    return L, inv
+
+
+def _chol_solve(fac, r):
+    """Solve with a factor from _chol; r (k, L)."""
+    L, inv = fac
+    if not isinstance(L, list):
+        k = L.shape[0]
+        rows = np.arange(k)[:, None]
+        y = []
+        for i in range(k):  # forward: L y = r, column sweep
+            yi = r[i] * inv[i]
+            r = r - jnp.where(rows > i, L[:, i] * yi, 0.0)
+            y.append(yi)
+        y = jnp.stack(y)
+        x = [None] * k
+        for i in reversed(range(k)):  # backward: L^T x = y, row i of L^T is column i of L
+            acc = y[i] - jnp.sum(jnp.where(rows > i, L[:, i] * jnp.stack([xx if xx is not None else jnp.zeros_like(y[0]) for xx in x]), 0.0), axis=0)
+            x[i] = acc * inv[i]
+        return jnp.stack(x)
+    k = len(inv)
+    y = [None] * k
+    for i in range(k):
+        acc = r[i]
+        for t in range(i):
+            acc = acc - L[i][t] * y[t]
+        y[i] = acc * inv[i]
+    x = [None] * k
+    for i in reversed(range(k)):
+        acc = y[i]
+        for t in range(i + 1, k):
+            acc = acc - L[t][i] * x[t]
+        x[i] = acc * inv[i]
+    return jnp.stack(x)
+
+
+def _spd_solve(H, r):
+    return _chol_solve(_chol(H), r)
+
+
+# Reductions run over the MAJOR axis only (or are unrolled): XLA:CPU vectorises
+# those over the lane axis; a reduction over a middle axis is several times slower.
+
+
+def _mv(M, x):
+    """(r, c, L) @ (c, L) -> (r, L)."""
+    return functools.reduce(jnp.add, [M[:, t] * x[t] for t in range(M.shape[1])])
+
+
+def _mtv(M, y):
+    """(r, c, L)^T @ (r, L) -> (c, L)."""
+    return jnp.sum(M * y[:, None], axis=0)
+
+
+def _mm(X, Y):
+    """(i, j, L) @ (j, k, L) -> (i, k, L)."""
+    return functools.reduce(jnp.add, [X[:, t, None] * Y[None, t] for t in range(X.shape[1])])
+
+
+def _cmv(Gc, a):
+    """Column-major (c, r, L) matrix times (c, L) -> (r, L)."""
+    return jnp.sum(Gc * a[:, None], axis=0)
+
+
+def _cmtv(Gc, y):
+    """Column-major (c, r, L) matrix, transposed, times (r, L) -> (c, L)."""
+    if Gc.shape[0] > _UNROLL:
+        return jnp.sum(Gc * y[None], axis=1)
+    return jnp.stack([jnp.sum(col * y, axis=0) for col in Gc])
+
+
+def _cgram(Gc):
+    """G^T G of a column-major (c, r, L) matrix -> (c, c, L)."""
+    c = Gc.shape[0]
+    if c > _UNROLL:
+        return jnp.einsum("irl,jrl->ijl", Gc, Gc)
+    H = [[None] * c for _ in range(c)]
+    for i in range(c):
+        for j in range(i + 1):
+            H[i][j] = H[j][i] = jnp.sum(Gc[i] * Gc[j], axis=0)
+    return jnp.stack([jnp.stack(row) for row in H])
+
+
+def _t(X):
+    return jnp.swapaxes(X, 0, 1)
+
+
+def _gram(M):
+    """M^T M of (r, c, L) -> (c, c, L)."""
+    return jnp.sum(M[:, :, None] * M[:, None, :], axis=0)
+
+
+def _eye(n, dtype):
+    return jnp.eye(n, dtype=dtype)[:, :, None]
+
+
+def _eliminate(A, b) -> Elimination:
+    """Lane-last Householder QR of A^T."""
+    p, n = A.shape[:2]
+    dt = A.dtype
+    M = _t(A)
+    Q = jnp.broadcast_to(_eye(n, dt), (n, n, A.shape[-1]))
+    for k in range(p):
+        x = M[k:, k]
+        nx = jnp.sqrt(jnp.sum(x * x, axis=0))
+        alpha = -jnp.where(x[0] >= 0, 1.0, -1.0) * nx
+        v = x.at[0].add(-alpha)
+        vn2 = jnp.sum(v * v, axis=0)
+        tau = jnp.where(vn2 > 0, 2.0 / jnp.where(vn2 > 0, vn2, 1.0), 0.0)
+        M = M.at[k:].add(-tau * v[:, None] * jnp.sum(M[k:] * v[:, None], axis=0)[None])
+        Q = Q.at[:, k:].add(-tau * _mv(Q[:, k:], v)[:, None] * v[None])
+    Rf = M[:p]
+    rows = []
+    for i in range(p):
+        acc = jnp.broadcast_to(jnp.eye(p, dtype=dt)[i][:, None], (p, A.shape[-1]))
+        for t in range(i):
+            acc = acc - Rf[t, i] * rows[t]
+        rows.append(acc / Rf[i, i])
+    R = _mm(Q[:, :p], jnp.stack(rows))
+    return Elimination(x_p=_mv(R, b), N=Q[:, p:], R=R)
+
+
+def _elim_from_nullspace(A, b, N) -> Elimination:
+    p = A.shape[0]
+    fac = _chol(_mm(A, _t(A)))
+    eye = jnp.eye(p, dtype=A.dtype)
+    Y = jnp.stack([_chol_solve(fac, jnp.broadcast_to(eye[j][:, None], (p, A.shape[-1]))) for j in range(p)], axis=1)
+    R = _mm(_t(A), Y)
+    return Elimination(x_p=_mv(R, b), N=N, R=R)
+
+
+def _lanes(tree):
+    return jax.tree.map(lambda a: a[..., None], tree)
+
+
+def _unlanes(tree):
+    return jax.tree.map(lambda a: a[..., 0], tree)
+
+
+def eliminate(A, b) -> Elimination:
+    """Householder QR of A^T (unrolled, no LAPACK): orthonormal N, R = A^+, x_p = A^+ b."""
+    return _unlanes(_eliminate(A[..., None], b[..., None]))
+
+
+def elimination_from_nullspace(A, b, N) -> Elimination:
+    """Elimination for a given (e.g. closed-form) null-space basis N of A."""
+    return _unlanes(_elim_from_nullspace(A[..., None], b[..., None], N[..., None]))
+
+
+def spd_solve(H, r):
+    """Solve H x = r, H (k, k) symmetric positive definite, by unrolled Cholesky."""
+    return _spd_solve(H[..., None], r[..., None])[..., 0]
+
+
+def nt_scaling(s, z, dims: ConeDims):
+    """(W, W^{-1}) as dense matrices for one problem (slack order of an already grouped ``dims``)."""
+    lay = _layout_internal(dims)
+    scal = _nt_scaling(s[:, None], z[:, None], lay)
+    eye = _eye(s.shape[0], s.dtype)
+    W = jax.vmap(lambda c: _apply(scal, c[:, None], lay, False)[:, 0], in_axes=1, out_axes=1)(eye[:, :, 0])
+    Wi = jax.vmap(lambda c: _apply(scal, c[:, None], lay, True)[:, 0], in_axes=1, out_axes=1)(eye[:, :, 0])
+    return W, Wi
+
+
+def cone_violation(v, dims: ConeDims):
+    """max(0, -min eigenvalue) of v (slack order of ``dims``; any leading batch axes not allowed)."""
+    lay = _layout(dims)
+    if lay[0] is not None:
+        v = v[lay[0]]
+    return jnp.maximum(-jnp.min(_min_eig(v[:, None], lay)), 0.0)
+
+
+# ---------------------------------------------------------------------------
+# The interior-point method on a reduced problem without equalities.
+
+
+@pytree_dataclass
+class _Core:
+    """minimise 0.5 a^T P a + q^T a  s.t.  G a + s = h, s in K (internal order), lane-last.
+
+    G is stored column-major, (m, M, L); c0 (L,) is the objective's constant (at x_p)."""
+
+    P: jax.Array
+    q: jax.Array
+    G: jax.Array
+    h: jax.Array
+    c0: jax.Array
+
+
+@pytree_dataclass
+class _Iterate:
+    a: jax.Array  # (m, L)
+    s: jax.Array  # (M, L)
+    z: jax.Array  # (M, L)
+    done: jax.Array  # (L,) bool
+    steps: jax.Array  # (L,) int32
+
+
+def _amax(v):
+    return jnp.max(jnp.abs(v), axis=0)
+
+
+def _residuals(core: _Core, it: _Iterate):
+    Pa, Gz, Ga = _mv(core.P, it.a), _cmtv(core.G, it.z), _cmv(core.G, it.a)
+    rx = Pa + core.q + Gz
+    rz = Ga + it.s - core.h
+    gap = jnp.sum(it.s * it.z, axis=0)
+    return rx, rz, gap, (Pa, Gz, Ga)
+
+
+def _converged(core, it, rx, rz, gap, terms, tol, loose=False, dual_tol=None):
+    """Residuals and gap relative to the size of their terms, each <= tol.
+
+    dual: |P a + q + G^T z| <= tol (1 + max(|P a|, |q|, |G^T z|)); primal likewise
+    with (|G a|, |s|, |h|); gap: s^T z <= tol (1 + |reduced objective|). loose: the
+    gap relative to the objective of the original problem (constant at x_p included),
+    accepted only for a lane whose next step hits the rounding limit of the cone."""
+    Pa, Gz, Ga = terms
+    pobj = jnp.sum(it.a * (0.5 * Pa + core.q), axis=0) + (core.c0 if loose else 0.0)
+    big_d = jnp.maximum(jnp.maximum(_amax(Pa), _amax(core.q)), _amax(Gz))
+    big_p = jnp.maximum(jnp.maximum(_amax(Ga), _amax(it.s)), _amax(core.h))
+    dtol = tol if dual_tol is None else max(tol, dual_tol)
+    return (_amax(rx) <= dtol * (1.0 + big_d)) & (_amax(rz) <= tol * (1.0 + big_p)) & (gap <= tol * (1.0 + jnp.abs(pobj)))
+
+
+def _inside(v, lay):
+    """Per lane: v strictly inside K and finite."""
+    return jnp.all(_min_eig(v, lay) > 0, axis=0) & jnp.all(jnp.isfinite(v), axis=0)
+
+
+def _newton(core, s, z, lay):
+    """Scaling, lambda, scaled constraint matrix W^-1 G and factored H = P + G^T W^-2 G."""
+    scal = _nt_scaling(s, z, lay)
+    lam = _apply(scal, z, lay, False)
+    Gs = _apply(scal, core.G, lay, True)
+    fac = _chol(core.P + _cgram(Gs))
+    return scal, lam, Gs, fac
+
+
+def _direction(core, scal, Gs, fac, rx, rz, c, lay, refine=False):
+    """Solve the scaled Newton system with lam o (dz~ + ds~) = lam o c.
+
+    refine: one step of iterative refinement on P da + Gs^T (Gs da + t) = -rx
+    (for the elastic phase, whose H is badly conditioned)."""
+    t = _apply(scal, rz, lay, True) + c
+    rhs = -rx - _cmtv(Gs, t)
+    da = _chol_solve(fac, rhs)
+    if refine:
+        da = da + _chol_solve(fac, rhs - _mv(core.P, da) - _cmtv(Gs, _cmv(Gs, da)))
+    dz_t = _cmv(Gs, da) + t
+    ds_t = c - dz_t
+    return da, ds_t, dz_t
+
+
+def _ipm_step(core, it, lay, degree, settings, kappa=None, refine=False):
+    """One Mehrotra predictor-corrector step; with kappa, one Newton step to s o z = kappa e."""
+    rx, rz, _, _ = _residuals(core, it)
+    scal, lam, Gs, fac = _newton(core, it.s, it.z, lay)
+    e = _identity(lay, it.s.dtype)
+    if kappa is None:
+        mu = jnp.sum(lam * lam, axis=0) / degree
+        da, ds_t, dz_t = _direction(core, scal, Gs, fac, rx, rz, -lam, lay, refine)
+        alpha = jnp.minimum(1.0, jnp.minimum(_max_step(lam, ds_t, lay), _max_step(lam, dz_t, lay)))
+        mu_aff = jnp.sum((lam + alpha * ds_t) * (lam + alpha * dz_t), axis=0) / degree
+        sigma = jnp.clip(mu_aff / mu, 0.0, 1.0) ** 3
+        rc = -_jordan(lam, lam, lay) - _jordan(ds_t, dz_t, lay) + e * (sigma * mu)
+    else:
+        rc = -_jordan(lam, lam, lay) + kappa * e
+    c = _ldiv(lam, rc, lay)
+    da, ds_t, dz_t = _direction(core, scal, Gs, fac, rx, rz, c, lay, refine)
+    tmax = jnp.minimum(_max_step(lam, ds_t, lay), _max_step(lam, dz_t, lay))
+    alpha = jnp.minimum(1.0, settings.step_fraction * tmax)
+    return _Iterate(
+        a=it.a + alpha * da,
+        s=it.s + alpha * _apply(scal, ds_t, lay, False),
+        z=it.z + alpha * _apply(scal, dz_t, lay, True),
+        done=it.done,
+        steps=it.steps + 1,
+    )
+
+
+def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False):
+    """n_iter steps in lax.scan; a lane freezes (jnp.where) once converged.
+
+    With kappa: Newton steps towards the relaxed point, no convergence test."""
+
+    def body(it, _):
+        if kappa is None:
+            rx, rz, gap, terms = _residuals(core, it)
+            it = it.replace(done=it.done | _converged(core, it, rx, rz, gap, terms, settings.tol, dual_tol=settings.dual_tol))
+        new = _ipm_step(core, it, lay, degree, settings, kappa, refine)
+        # A step that rounds onto the cone boundary (or overflows) is rejected; such
+        # a lane is accepted if it meets tol with the gap relative to the full objective.
+        ok = _inside(new.s, lay) & _inside(new.z, lay) & jnp.all(jnp.isfinite(new.a), axis=0)
+        keep = it.done | ~ok
+        new = jax.tree.map(lambda n, o: jnp.where(keep, o, n), new, it)
+        if kappa is None:
+            new = new.replace(done=new.done | (~ok & _converged(core, it, rx, rz, gap, terms, settings.tol, loose=True, dual_tol=settings.dual_tol)))
+        return new, None
+
+    it, _ = lax.scan(body, it, None, length=n_iter)
+    rx, rz, gap, terms = _residuals(core, it)
+    it = it.replace(done=it.done | _converged(core, it, rx, rz, gap, terms, settings.tol, dual_tol=settings.dual_tol))
+    return it, (rx, rz, gap)
+
+
+def _start(a, s, z):
+    L = a.shape[-1]
+    return _Iterate(a=a, s=s, z=z, done=jnp.zeros(L, bool), steps=jnp.zeros(L, jnp.int32))
+
+
+def _cold_start(core, lay):
+    """CVXOPT's start: least squares with W = I, then shift s and z into K."""
+    a = _spd_solve(core.P + _cgram(core.G), -core.q + _cmtv(core.G, core.h))
+    s = core.h - _cmv(core.G, a)
+    z = -s
+    ts = -jnp.min(_min_eig(s, lay), axis=0)
+    tz = -jnp.min(_min_eig(z, lay), axis=0)
+    s = jnp.where(ts >= 0, _shift_identity(s, 1.0 + ts, lay), s)
+    z = jnp.where(tz >= 0, _shift_identity(z, 1.0 + tz, lay), z)
+    return _start(a, s, z)
+
+
+def _warm_start(core, a0, lay, margin):
+    """s = h - G a0 pushed at least ``margin`` inside K; z = margin * s^{-1} (centred, mu = margin)."""
+    s = core.h - _cmv(core.G, a0)
+    t = margin - jnp.min(_min_eig(s, lay), axis=0)
+    s = jnp.where(t > 0, _shift_identity(s, t, lay), s)
+    return _start(a0, s, margin * _jordan_inv(s, lay))
+
+
+def _coords(N, v):
+    """(N^T N)^{-1} N^T v: coordinates of v in the basis N."""
+    return _spd_solve(_gram(N), _mtv(N, v))
+
+
+def _objective(prog, x):
+    return jnp.sum(x * (0.5 * _mv(prog.P, x) + prog.q), axis=0)
+
+
+def _reduced(prog: ConeProgram, elim: Elimination) -> _Core:
+    N, xp = elim.N, elim.x_p
+    return _Core(
+        c0=_objective(prog, xp),
+        P=_mm(_t(N), _mm(prog.P, N)),
+        q=_mtv(N, _mv(prog.P, xp) + prog.q),
+        G=_t(_mm(prog.G, N)),
+        h=prog.h - _mv(prog.G, xp),
+    )
+
+
+def _elastic_basis(elim: Elimination, rho):
+    """T = [N, R / sqrt(rho)]: x = x_p + T (a, y'), A x - b = y' / sqrt(rho)."""
+    return jnp.concatenate([elim.N, elim.R / float(np.sqrt(rho))], axis=1)
+
+
+def _elastic(prog: ConeProgram, elim: Elimination, rho) -> _Core:
+    """The reduced elastic problem: rho/2 |A x - b|^2 = 0.5 |y'|^2."""
+    T = _elastic_basis(elim, rho)
+    nz, p = elim.N.shape[1], elim.R.shape[1]
+    pen = np.diag(np.concatenate([np.zeros(nz), np.ones(p)]))[:, :, None]
+    return _Core(
+        c0=_objective(prog, elim.x_p),
+        P=_mm(_t(T), _mm(prog.P, T)) + jnp.asarray(pen, prog.q.dtype),
+        q=_mtv(T, _mv(prog.P, elim.x_p) + prog.q),
+        G=_t(_mm(prog.G, T)),
+        h=prog.h - _mv(prog.G, elim.x_p),
+    )
+
+
+@pytree_dataclass
+class _Solution:
+    """Forward result, lane-last, internal slack order; elastic is 0.0 / 1.0."""
+
+    x: jax.Array
+    s: jax.Array
+    z: jax.Array
+    elastic: jax.Array
+    status: jax.Array
+    steps: jax.Array
+    primal_res: jax.Array
+    dual_res: jax.Array
+    gap: jax.Array
+
+
+def _phase1(prog, elim, x0, lay, degree, settings):
+    core = _reduced(prog, elim)
+    if x0 is None:
+        it = _cold_start(core, lay)
+    else:
+        it = _warm_start(core, _coords(elim.N, x0 - elim.x_p), lay, settings.warm_margin)
+    it, (rx, rz, gap) = _run(core, it, lay, degree, settings, settings.iterations, refine=settings.refine)
+    return _Solution(
+        x=elim.x_p + _mv(elim.N, it.a),
+        s=it.s,
+        z=it.z,
+        elastic=jnp.zeros_like(gap),
+        status=jnp.where(it.done, Status.CONVERGED, Status.MAX_ITER).astype(jnp.int32),
+        steps=it.steps,
+        primal_res=_amax(rz),
+        dual_res=_amax(rx),
+        gap=gap,
+    )
+
+
+def _phase2(prog, elim, sol1, lay, degree, settings):
+    """Elastic re-solve of lanes the main phase left unconverged (converged lanes kept)."""
+    core = _elastic(prog, elim, settings.elastic_penalty)
+    it, (rx, rz, gap) = _run(core, _cold_start(core, lay), lay, degree, settings, settings.elastic_iterations, refine=True)
+    x = elim.x_p + _mv(_elastic_basis(elim, settings.elastic_penalty), it.a)
+    res = jnp.sqrt(jnp.sum((_mv(prog.A, x) - prog.b) ** 2, axis=0))
+    # INFEASIBLE needs the cones met (primal residual within 1e3 tol, relative);
+    # optimality of the least-squares point may lag on degenerate lanes (dual_res
+    # says by how much). cone_violation in SolverInfo reports the exact violation.
+    primal_ok = _amax(rz) <= 1e3 * settings.tol * (1.0 + _amax(core.h))
+    status = jnp.where(primal_ok & (res > settings.infeasible_tol), Status.INFEASIBLE, Status.MAX_ITER)
+    sol2 = _Solution(
+        x=x,
+        s=it.s,
+        z=it.z,
+        elastic=jnp.ones_like(gap),
+        status=status.astype(jnp.int32),
+        steps=sol1.steps + it.steps,
+        primal_res=_amax(rz),
+        dual_res=_amax(rx),
+        gap=gap,
+    )
+    keep = sol1.status == Status.CONVERGED
+    return jax.tree.map(lambda a, b: jnp.where(keep, a, b), sol1, sol2)
+
+
+def _forward(prog, elim, x0, dims, settings):
+    """Both phases on lane-last data; the elastic phase only if some lane needs it."""
+    lay, deg = _layout_internal(dims), dims.degree
+    sol = _phase1(prog, elim, x0, lay, deg, settings)
+    if settings.elastic:
+        sol = lax.cond(
+            jnp.all(sol.status == Status.CONVERGED),
+            lambda s: s,
+            lambda s: _phase2(prog, elim, s, lay, deg, settings),
+            sol,
+        )
+    return sol
+
+
+# ---------------------------------------------------------------------------
+# Implicit differentiation.
+
+
+@pytree_dataclass
+class _Primal:
+    """The float part of a solution that the relaxed point starts from (lane-last)."""
+
+    x: jax.Array
+    s: jax.Array
+    z: jax.Array
+    elastic: jax.Array
+
+
+def _relaxed_points(prog, elim, sol, lay, degree, settings):
+    """Newton steps from the solution to s o z = kappa e, for the main and the elastic problem."""
+    a1 = _coords(elim.N, sol.x - elim.x_p)
+    a2 = jnp.concatenate([a1, float(np.sqrt(settings.elastic_penalty)) * (_mv(prog.A, sol.x) - prog.b)], axis=0)
+    # Elastic multipliers are ~ rho |A x - b|, so its relaxation is scaled by sqrt(rho)
+    # (s = kappa / z must stay well above the rounding of s_0 - |s_1|).
+    kappa_el = settings.kappa * float(np.sqrt(settings.elastic_penalty))
+    out = []
+    for core, a, kap in (
+        (_reduced(prog, elim), a1, settings.kappa),
+        (_elastic(prog, elim, settings.elastic_penalty), a2, kappa_el),
+    ):
+        it, _ = _run(core, _start(a, sol.s, sol.z), lay, degree, settings, settings.relax_iterations, kap, True)
+        out.append(it)
+    return out
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1))
+def _implicit_x(settings, dims, prog, elim, sol):
+    del settings, dims, prog, elim
+    return sol.x
+
+
+def _implicit_fwd(settings, dims, prog, elim, sol):
+    it1, it2 = _relaxed_points(prog, elim, sol, _layout_internal(dims), dims.degree, settings)
+    return sol.x, (prog, elim, sol, it1.a, it1.s, it1.z, it2.a, it2.s, it2.z)
+
+
+def _outer(u, v):
+    return u[:, None] * v[None]
+
+
+def _implicit_bwd(settings, dims, res, xbar):
+    """Adjoint of the relaxed KKT system (see module docstring); everything lane-last."""
+    prog, elim, sol, a1, s1, z1, a2, s2, z2 = res
+    lay = _layout_internal(dims)
+    rho = settings.elastic_penalty
+    grads = []
+    for core, (a, s, z), T, elastic in (
+        (_reduced(prog, elim), (a1, s1, z1), elim.N, False),
+        (_elastic(prog, elim, rho), (a2, s2, z2), _elastic_basis(elim, rho), True),
+    ):
+        scal, _, Gs, fac = _newton(core, s, z, lay)
+        x = elim.x_p + _mv(T, a)
+        w = _chol_solve(fac, _mtv(T, xbar))
+        u1 = _mv(T, w)
+        u3 = _apply(scal, _cmv(Gs, w), lay, True)  # W^-2 G u1
+        if elastic:
+            y = rho * (_mv(prog.A, x) - prog.b)
+            u2 = float(np.sqrt(rho)) * w[elim.N.shape[1] :]
+        else:
+            y = -_mtv(elim.R, _mv(prog.P, x) + prog.q + _mtv(prog.G, z))
+            u2 = _mtv(elim.R, xbar - _mv(prog.P, u1) - _mtv(prog.G, u3))
+        grads.append(
+            ConeProgram(
+                P=-_outer(u1, x),
+                q=-u1,
+                A=-(_outer(y, u1) + _outer(u2, x)),
+                b=u2,
+                G=-(_outer(z, u1) + _outer(u3, x)),
+                h=u3,
+            )
+        )
+    use2 = sol.elastic > 0.5
+    pbar = jax.tree.map(lambda g1, g2: jnp.where(use2, g2, g1), grads[0], grads[1])
+    # Safety net: a lane whose relaxed point could not be formed gets a zero gradient
+    # (never NaN); tests check that this does not happen on the test problems.
+    finite = functools.reduce(jnp.logical_and, [jnp.all(jnp.isfinite(g), axis=tuple(range(g.ndim - 1))) for g in jax.tree.leaves(pbar)])
+    pbar = jax.tree.map(lambda g: jnp.where(finite, g, 0.0), pbar)
+    zeros = lambda t: jax.tree.map(jnp.zeros_like, t)  # noqa: E731
+    return pbar, zeros(elim), zeros(sol)
+
+
+_implicit_x.defvjp(_implicit_fwd, _implicit_bwd)
+
+
+# ---------------------------------------------------------------------------
+# Public entry points.
+
+
+def _prepare(prog, dims, elim):
+    """Lane-last program: symmetric P, slack rows grouped; elimination computed if absent."""
+    perm = _layout(dims)[0]
+    G, h = (prog.G, prog.h) if perm is None else (prog.G[perm], prog.h[perm])
+    prog_i = ConeProgram(P=0.5 * (prog.P + _t(prog.P)), q=prog.q, A=prog.A, b=prog.b, G=G, h=h)
+    if elim is None:
+        elim = _eliminate(lax.stop_gradient(prog_i.A), lax.stop_gradient(prog_i.b))
+    return prog_i, lax.stop_gradient(elim)
+
+
+def _finish(prog, prog_i, dims, elim, sol, settings):
+    """Attach the implicit gradient to x and build SolverInfo (original slack order), lane-last."""
+    x = _implicit_x(settings, _internal_dims(dims), prog_i, elim, _Primal(x=sol.x, s=sol.s, z=sol.z, elastic=sol.elastic))
+    perm = _layout(dims)[0]
+    z = sol.z if perm is None else jnp.zeros_like(sol.z).at[perm].set(sol.z)
+    xs = lax.stop_gradient(x)
+    pg = lax.stop_gradient(prog)
+    slack = pg.h - _mv(pg.G, xs)
+    if perm is not None:
+        slack = slack[perm]
+    info = SolverInfo(
+        status=sol.status,
+        iterations=sol.steps,
+        primal_res=sol.primal_res,
+        dual_res=sol.dual_res,
+        gap=sol.gap,
+        wrench_residual=jnp.sqrt(jnp.sum((_mv(pg.A, xs) - pg.b) ** 2, axis=0)),
+        cone_violation=jnp.maximum(-jnp.min(_min_eig(slack, _layout_internal(dims)), axis=0), 0.0),
+        z=z,
+    )
+    return x, info
+
+
+def solve(
+    prog: ConeProgram,
+    dims: ConeDims,
+    x0: jax.Array | None = None,
+    elim: Elimination | None = None,
+    *,
+    settings: SolverSettings = F64,
+):
+    """Solve one cone program; returns (x (n,), SolverInfo).
+
+    Args:
+      prog: problem data (traced; differentiable in every field, reverse mode).
+      dims: cone sizes (static).
+      x0: warm start (e.g. the previous control step's solution); None: cold start.
+      elim: x_p, N, R of A x = b (e.g. closed form); None: Householder QR of A.
+      settings: static settings (``F64`` default; ``F32`` for float32).
+
+    ``jax.vmap(solve)`` works, but :func:`solve_batch` is faster (lanes on the
+    minor axis) and runs the elastic phase only when a lane needs it (under
+    vmap a batched ``lax.cond`` becomes a select and always runs both phases).
+    """
+    out = _solve_lanes(_lanes(prog), dims, None if x0 is None else x0[..., None], None if elim is None else _lanes(elim), settings)
+    return _unlanes(out)
+
+
+def _solve_lanes(prog, dims, x0, elim, settings, chunk=None):
+    prog_i, elim = _prepare(prog, dims, elim)
+    ps = lax.stop_gradient(prog_i)
+    x0s = None if x0 is None else lax.stop_gradient(x0)
+    idims = _internal_dims(dims)
+    L = prog.q.shape[-1]
+    if chunk is None or chunk >= L:
+        sol = _forward(ps, elim, x0s, idims, settings)
+    else:
+        nc = -(-L // chunk)
+        pad = nc * chunk - L
+
+        def to_chunks(a):
+            a = jnp.concatenate([a, jnp.repeat(a[..., -1:], pad, axis=-1)], axis=-1) if pad else a
+            return jnp.moveaxis(a.reshape(a.shape[:-1] + (nc, chunk)), -2, 0)
+
+        def from_chunks(a):
+            a = jnp.moveaxis(a, 0, -2)
+            return a.reshape(a.shape[:-2] + (nc * chunk,))[..., :L]
+
+        args = jax.tree.map(to_chunks, (ps, elim, x0s))
+        sol = lax.map(lambda t: _forward(t[0], t[1], t[2], idims, settings), args)
+        sol = jax.tree.map(from_chunks, sol)
+    return _finish(prog, prog_i, dims, elim, lax.stop_gradient(sol), settings)
+
+
+def solve_batch(
+    prog: ConeProgram,
+    dims: ConeDims,
+    x0: jax.Array | None = None,
+    elim: Elimination | None = None,
+    *,
+    settings: SolverSettings = F64,
+    chunk: int | None = None,
+):
+    """:func:`solve` over a leading batch axis of every array in prog (and x0, elim).
+
+    Same results as ``jax.vmap(solve)``; internally the batch is the minor axis.
+    chunk: solve ``chunk`` lanes at a time (``lax.map``): better cache use on a
+    CPU, and the elastic phase runs only in chunks that need it. None: one chunk
+    (best on a GPU).
+    """
+    last = lambda t: None if t is None else jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), t)  # noqa: E731
+    x, info = _solve_lanes(last(prog), dims, last(x0), last(elim), settings, chunk)
+    return jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), (x, info))

@@ -1,0 +1,271 @@
+"""Speed and accuracy of the force-allocation solvers, written as JSON.
+
+Solvers, all on IDENTICAL problems from ``cooptele.allocation.random_problems``:
+
+- ``socp``: ours (cooptele.allocation.socp) on the true SOCP (n=9, p=6, 15 linear
+  rows, SOCs (4,)*6 + (3,)*6);
+- ``ours_poly``, ``qpax``, ``jaxopt_osqp``: the polyhedral problem in which every
+  cone is replaced by an 8-facet outer approximation (111 linear rows);
+- ``clarabel_socp``, ``clarabel_poly``: Clarabel (Rust, CPU, one problem at a
+  time) per-solve time over ``--clarabel-n`` problems; also the reference for
+  the errors (tolerance 1e-9).
+
+Timing: compile excluded (one warm-up call), ``block_until_ready``, median of
+``--repeats`` calls. Runs unchanged on a GPU (``jax.devices()[0]`` is recorded).
+
+Usage: python experiments/bench_allocation.py --batches 1 1024 8192 --out docs/results/bench_allocation_cpu.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.metadata as md
+import json
+import os
+import platform
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cooptele.allocation import random_problems as rp
+from cooptele.allocation import socp
+
+
+def _version(name):
+    try:
+        return md.version(name)
+    except md.PackageNotFoundError:
+        return None
+
+
+def _timeit(fn, args, repeats):
+    out = fn(*args)
+    jax.block_until_ready(out)  # compile + warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), out
+
+
+def _clarabel(prog, dims, tol=1e-9):
+    """(x, status, solve_time_s, total_time_s) of one problem (numpy arrays)."""
+    import clarabel
+    import scipy.sparse as sp
+
+    t0 = time.perf_counter()
+    P = np.asarray(prog.P, float)
+    cones = [clarabel.ZeroConeT(prog.A.shape[0])]
+    if dims.n_lin:
+        cones.append(clarabel.NonnegativeConeT(dims.n_lin))
+    cones += [clarabel.SecondOrderConeT(d) for d in dims.soc]
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
+    solver = clarabel.DefaultSolver(
+        sp.triu(sp.csc_matrix(0.5 * (P + P.T))).tocsc(),
+        np.asarray(prog.q, float),
+        sp.csc_matrix(np.vstack([prog.A, prog.G]).astype(float)),
+        np.concatenate([prog.b, prog.h]).astype(float),
+        cones,
+        st,
+    )
+    t1 = time.perf_counter()
+    r = solver.solve()
+    t2 = time.perf_counter()
+    return np.array(r.x), str(r.status), t2 - t1, t2 - t0
+
+
+def _objective(prog, x):
+    return 0.5 * x @ prog.P @ x + prog.q @ x
+
+
+def _accuracy(x, converged, progs_np, refs):
+    """Fraction converged, and max |x - x_ref|_inf, max relative objective error over Clarabel-solved lanes."""
+    errs, oerrs = [], []
+    for i, (xr, st) in enumerate(refs):
+        if st != "Solved" or not converged[i]:
+            continue
+        p = jax.tree.map(lambda a: a[i], progs_np)
+        errs.append(float(np.max(np.abs(x[i] - xr))))
+        fr = _objective(p, xr)
+        oerrs.append(abs(_objective(p, x[i]) - fr) / max(1.0, abs(fr)))
+    return {
+        "converged_fraction": float(np.mean(converged)),
+        "max_abs_err_x": max(errs) if errs else None,
+        "median_abs_err_x": float(np.median(errs)) if errs else None,
+        "max_rel_err_objective": max(oerrs) if oerrs else None,
+        "n_compared": len(errs),
+    }
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--batches", type=int, nargs="+", default=[1, 1024, 8192, 65536])
+    ap.add_argument("--out", default="docs/results/bench_allocation_cpu.json")
+    ap.add_argument("--precision", choices=["f64", "f32"], default="f64")
+    ap.add_argument("--tol", type=float, default=None, help="all solvers; default 1e-6 (f64) / 1e-4 (f32)")
+    ap.add_argument("--iterations", type=int, default=14, help="ours, main phase (fixed count)")
+    ap.add_argument("--chunk", type=int, default=None, help="ours: lanes per chunk; default 256 on CPU, none on GPU")
+    ap.add_argument("--qpax-max-iter", type=int, default=30)
+    ap.add_argument("--osqp-maxiter", type=int, default=4000)
+    ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--clarabel-n", type=int, default=200)
+    ap.add_argument("--accuracy-n", type=int, default=200, help="lanes compared with Clarabel")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--skip", nargs="*", default=[], help="solvers to skip: qpax jaxopt_osqp clarabel")
+    args = ap.parse_args(argv)
+
+    f64 = args.precision == "f64"
+    jax.config.update("jax_enable_x64", f64)
+    dtype = jnp.float64 if f64 else jnp.float32
+    tol = args.tol if args.tol is not None else (1e-6 if f64 else 1e-4)
+    base = socp.F64 if f64 else socp.F32
+    settings = base.replace(tol=tol, iterations=args.iterations)
+    main_only = settings.replace(elastic=False)
+    chunk = args.chunk if args.chunk is not None else (256 if jax.default_backend() == "cpu" else None)
+
+    dims = rp.allocation_dims(3)
+    bmax = max(args.batches + [args.accuracy_n, args.clarabel_n])
+    keys = jax.random.split(jax.random.PRNGKey(args.seed), bmax)
+    progs_all = jax.jit(jax.vmap(lambda k: rp.sample_allocation(k, dtype=dtype)))(keys)
+    poly_all, pdims = jax.vmap(lambda p: rp.polyhedral_outer(p, dims)[0])(progs_all), rp.polyhedral_outer(
+        jax.tree.map(lambda a: a[0], progs_all), dims
+    )[1]
+
+    solvers = {}
+    # "_main_phase": elastic phase off, i.e. the cost when no lane is infeasible (the usual
+    # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
+    for nm, st in (("", settings), ("_main_phase", main_only)):
+        solvers["socp" + nm] = (jax.jit(lambda p, st=st: socp.solve_batch(p, dims, settings=st, chunk=chunk)), "socp")
+        solvers["ours_poly" + nm] = (jax.jit(lambda p, st=st: socp.solve_batch(p, pdims, settings=st, chunk=chunk)), "poly")
+    notes = {}
+    if "qpax" not in args.skip:
+        try:
+            import qpax
+
+            def qp(p):
+                x, s, z, y, conv, it = qpax.solve_qp(
+                    p.P, p.q, p.A, p.b, p.G, p.h, backend="e", solver_tol=tol, max_iter=args.qpax_max_iter
+                )
+                return x, conv, it
+
+            solvers["qpax"] = (jax.jit(jax.vmap(qp)), "poly")
+        except ImportError as e:
+            notes["qpax"] = f"skipped: qpax not importable ({e}); pip install qpax==0.1.4"
+    if "jaxopt_osqp" not in args.skip:
+        try:
+            from jaxopt import OSQP
+
+            osqp = OSQP(tol=tol, maxiter=args.osqp_maxiter)
+
+            def op(p):
+                sol = osqp.run(params_obj=(p.P, p.q), params_eq=(p.A, p.b), params_ineq=(p.G, p.h))
+                return sol.params.primal, sol.state.status == 1, sol.state.iter_num
+
+            solvers["jaxopt_osqp"] = (jax.jit(jax.vmap(op)), "poly")
+        except ImportError as e:
+            notes["jaxopt_osqp"] = f"skipped: jaxopt not importable ({e}); pip install jaxopt==0.8.5"
+
+    # Clarabel: references and CPU timing.
+    take = lambda t, n: jax.tree.map(lambda a: np.asarray(a[:n], np.float64), t)  # noqa: E731
+    na = args.accuracy_n
+    socp_np, poly_np = take(progs_all, max(na, args.clarabel_n)), take(poly_all, max(na, args.clarabel_n))
+    one = lambda t, i: jax.tree.map(lambda a: a[i], t)  # noqa: E731
+    refs = {"socp": [], "poly": []}
+    results = {}
+    if "clarabel" not in args.skip:
+        for kind, data, d in (("socp", socp_np, dims), ("poly", poly_np, pdims)):
+            solve_t, total_t, status = [], [], []
+            for i in range(max(na, args.clarabel_n)):
+                x, st, ts, tt = _clarabel(one(data, i), d)
+                refs[kind].append((x, st))
+                if i < args.clarabel_n:
+                    solve_t.append(ts)
+                    total_t.append(tt)
+                    status.append(st)
+            results[f"clarabel_{kind}"] = {
+                "per_solve_s_median": float(np.median(solve_t)),
+                "per_solve_with_setup_s_median": float(np.median(total_t)),
+                "solves_per_s_single_core": 1.0 / float(np.median(total_t)),
+                "n": args.clarabel_n,
+                "solved_fraction": float(np.mean([s == "Solved" for s in status])),
+                "tolerance": 1e-9,
+            }
+
+    for name, (fn, kind) in solvers.items():
+        entry = {"problem": kind, "batches": {}}
+        data_all = progs_all if kind == "socp" else poly_all
+        for b in args.batches:
+            if name == "jaxopt_osqp" and b > args.osqp_max_batch:
+                continue
+            data = jax.tree.map(lambda a: a[:b], data_all)
+            t, out = _timeit(fn, (data,), args.repeats if b < 65536 else max(2, args.repeats // 2))
+            if name.startswith(("socp", "ours_poly")):
+                x, info = out
+                conv = np.asarray(info.status) == socp.Status.CONVERGED
+                it = np.asarray(info.iterations)
+            else:
+                x, conv, it = out
+                conv = np.asarray(conv).astype(bool)
+                it = np.asarray(it)
+            entry["batches"][str(b)] = {
+                "time_s": t,
+                "solves_per_s": b / t,
+                "converged_fraction": float(np.mean(conv)),
+                "iterations_median": float(np.median(it)),
+                "iterations_max": int(np.max(it)),
+            }
+            print(f"{name:12s} batch {b:6d}: {b / t:10.0f} solves/s  converged {np.mean(conv):.3f}", flush=True)
+        # accuracy on the first accuracy_n lanes (one separate call)
+        if refs[kind]:
+            data = jax.tree.map(lambda a: a[:na], data_all)
+            out = fn(data)
+            if name.startswith(("socp", "ours_poly")):
+                x, info = out
+                conv = np.asarray(info.status) == socp.Status.CONVERGED
+            else:
+                x, conv, _ = out
+                conv = np.asarray(conv).astype(bool)
+            entry["accuracy_vs_clarabel"] = _accuracy(
+                np.asarray(x, np.float64), conv, socp_np if kind == "socp" else poly_np, refs[kind]
+            )
+            entry["accuracy_vs_clarabel"]["clarabel_solved"] = int(sum(s == "Solved" for _, s in refs[kind][:na]))
+        results[name] = entry
+
+    dev = jax.devices()[0]
+    report = {
+        "benchmark": "force allocation, n=9 p=6; SOCP 15 lin + (4,)*6 + (3,)*6; polyhedral 8-facet outer: 111 lin",
+        "device_kind": dev.device_kind,
+        "platform": dev.platform,
+        "cpu_count": os.cpu_count(),
+        "host": platform.processor() or platform.machine(),
+        "precision": args.precision,
+        "tolerance": tol,
+        "ours": {
+            "iterations": settings.iterations,
+            "elastic_iterations": settings.elastic_iterations,
+            "chunk": chunk,
+            "criterion": "relative: dual, primal residual and gap <= tol (see socp._converged)",
+        },
+        "qpax": {"backend": "explicit", "max_iter": args.qpax_max_iter, "criterion": "absolute |KKT|_inf <= tol"},
+        "jaxopt_osqp": {"maxiter": args.osqp_maxiter, "max_batch": args.osqp_max_batch},
+        "timing": f"median of {args.repeats} calls after one warm-up (compile) call; block_until_ready",
+        "versions": {k: _version(k) for k in ("jax", "jaxlib", "qpax", "jaxopt", "clarabel", "numpy")},
+        "python": sys.version.split()[0],
+        "notes": notes,
+        "results": results,
+    }
+    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+    with open(args.out, "w") as f:
+        json.dump(report, f, indent=2)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,275 @@
+"""cooptele.allocation.socp against Clarabel (f64, tolerance 1e-9) on allocation-shaped SOCPs.
+
+Every solver call is jitted once per settings and batched; Clarabel runs one
+problem at a time. Gradients use kappa = 1e-9 (relaxed complementarity) and
+solver tol 1e-10, so they are the exact-solution sensitivities to ~1e-6.
+"""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+clarabel = pytest.importorskip("clarabel")
+import scipy.sparse as sp  # noqa: E402
+
+from cooptele.allocation import random_problems as rp  # noqa: E402
+from cooptele.allocation import socp  # noqa: E402
+
+DIMS = rp.allocation_dims(3)
+N_RANDOM = 1000
+N_PLANTED = 200
+N_INFEASIBLE = 64
+S64 = socp.F64.replace(tol=1e-10, dual_tol=1e-6, iterations=30, kappa=1e-9)
+S32 = socp.F32
+_OBJ_RTOL = 1e-6
+_VIOL_F64 = 1e-6
+_VIOL_F32 = 1e-4
+_GRAD_RTOL = 1e-4
+
+
+def clarabel_solve(prog, dims, tol=1e-9):
+    P = np.asarray(prog.P, float)
+    cones = [clarabel.ZeroConeT(prog.A.shape[0])]
+    if dims.n_lin:
+        cones.append(clarabel.NonnegativeConeT(dims.n_lin))
+    cones += [clarabel.SecondOrderConeT(d) for d in dims.soc]
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
+    A = np.vstack([np.asarray(prog.A, float), np.asarray(prog.G, float)])
+    b = np.concatenate([np.asarray(prog.b, float), np.asarray(prog.h, float)])
+    s = clarabel.DefaultSolver(sp.triu(sp.csc_matrix(0.5 * (P + P.T))).tocsc(), np.asarray(prog.q, float), sp.csc_matrix(A), b, cones, st)
+    r = s.solve()
+    return np.array(r.x), str(r.status)
+
+
+def objective(prog, x):
+    return 0.5 * x @ prog.P @ x + prog.q @ x
+
+
+def lane(tree, i):
+    return jax.tree.map(lambda a: np.asarray(a[i]), tree)
+
+
+@functools.cache
+def solve64():
+    return jax.jit(lambda p: socp.solve_batch(p, DIMS, settings=S64))
+
+
+@functools.cache
+def problems():
+    """1000 realistic + 200 planted-active (1-3 active cones) + 64 beyond-capacity problems, with references."""
+    k1, k2, k3, k4 = jax.random.split(jax.random.PRNGKey(42), 4)
+    rand = jax.vmap(rp.sample_allocation)(jax.random.split(k1, N_RANDOM))
+    base = jax.vmap(rp.sample_allocation)(jax.random.split(k2, N_PLANTED))
+    planted, xstar = [], []
+    for n_act in (1, 2, 3):
+        p, x = jax.vmap(lambda k, pr: rp.plant_active(k, pr, DIMS, n_act))(jax.random.split(jax.random.fold_in(k3, n_act), N_PLANTED), base)
+        planted.append(p)
+        xstar.append(x)
+    sel = np.arange(N_PLANTED) % 3
+    pick = lambda trees: jax.tree.map(lambda *a: jnp.stack(a)[sel, np.arange(N_PLANTED)], *trees)  # noqa: E731
+    planted, xstar = pick(planted), jnp.stack(xstar)[sel, np.arange(N_PLANTED)]
+    infeas = jax.vmap(lambda k: rp.sample_allocation(k, infeasible=True))(jax.random.split(k4, N_INFEASIBLE))
+    allp = jax.tree.map(lambda *a: jnp.concatenate(a), rand, planted, infeas)
+    refs = [clarabel_solve(lane(allp, i), DIMS) for i in range(allp.q.shape[0])]
+    return allp, refs, np.asarray(xstar)
+
+
+def test_nt_scaling_identity():
+    """W z = W^-1 s = lambda, W W^-1 = I, lambda inside K, W^2 z = s."""
+    idims = socp._internal_dims(DIMS)
+    lay = socp._layout_internal(DIMS)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        s = jnp.asarray(rng.normal(size=idims.rows))
+        z = jnp.asarray(rng.normal(size=idims.rows))
+        e = socp._identity(lay, s.dtype)[:, 0]
+        s = s + (1e-3 + jnp.maximum(0, -jnp.min(socp._min_eig(s[:, None], lay)))) * e
+        z = z + (1e-3 + jnp.maximum(0, -jnp.min(socp._min_eig(z[:, None], lay)))) * e
+        W, Wi = socp.nt_scaling(s, z, idims)
+        np.testing.assert_allclose(W @ z, Wi @ s, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(W @ Wi, np.eye(idims.rows), atol=1e-9)
+        np.testing.assert_allclose(W @ W @ z, s, rtol=1e-8, atol=1e-9)
+        assert float(jnp.min(socp._min_eig((W @ z)[:, None], lay))) > 0
+
+
+def test_max_step_matches_bisection():
+    lay = socp._layout_internal(DIMS)
+    rng = np.random.default_rng(1)
+    e = socp._identity(lay, jnp.float64)[:, 0]
+    for _ in range(10):
+        lam = jnp.asarray(rng.normal(size=DIMS.rows))
+        lam = lam + (0.1 - jnp.min(socp._min_eig(lam[:, None], lay))) * e
+        d = jnp.asarray(rng.normal(size=DIMS.rows))
+        t = float(socp._max_step(lam[:, None], d[:, None], lay)[0])
+        inside = lambda tt: float(jnp.min(socp._min_eig((lam + tt * d)[:, None], lay))) >= 0  # noqa: E731
+        assert inside(t * (1 - 1e-9)) and not inside(t * (1 + 1e-6))
+
+
+def _positions(prog):
+    """Vehicle positions r_i from the skew blocks S(r_i) of the wrench map."""
+    S = jnp.stack([prog.A[3:, 3 * i : 3 * i + 3] for i in range(3)])
+    return jnp.stack([S[:, 2, 1], S[:, 0, 2], S[:, 1, 0]], -1)
+
+
+def test_elimination():
+    prog = rp.sample_allocation(jax.random.PRNGKey(0))
+    for el in (socp.eliminate(prog.A, prog.b), rp.allocation_elimination(_positions(prog), prog.b)):
+        np.testing.assert_allclose(prog.A @ el.N, 0, atol=1e-12)
+        np.testing.assert_allclose(prog.A @ el.R, np.eye(6), atol=1e-12)
+        np.testing.assert_allclose(prog.A @ el.x_p, prog.b, atol=1e-11)
+    el = socp.eliminate(prog.A, prog.b)
+    np.testing.assert_allclose(el.N.T @ el.N, np.eye(3), atol=1e-12)
+
+
+@functools.cache
+def solve64_warm_elim():
+    return jax.jit(lambda p, x0, el: socp.solve_batch(p, DIMS, x0=x0, elim=el, settings=S64))
+
+
+def test_batch_matches_clarabel_f64():
+    progs, refs, xstar = problems()
+    x, info = solve64()(progs)
+    x, status = np.asarray(x), np.asarray(info.status)
+    viol, wres = np.asarray(info.cone_violation), np.asarray(info.wrench_residual)
+    n_solved = 0
+    for i, (xr, st) in enumerate(refs):
+        p = lane(progs, i)
+        if st == "Solved":
+            n_solved += 1
+            assert status[i] == socp.Status.CONVERGED, (i, status[i])
+            fr = objective(p, xr)
+            assert abs(objective(p, x[i]) - fr) <= _OBJ_RTOL * max(1.0, abs(fr)), (i, objective(p, x[i]), fr)
+            assert viol[i] <= _VIOL_F64 and wres[i] <= _VIOL_F64, (i, viol[i], wres[i])
+        else:
+            assert st in ("PrimalInfeasible", "AlmostPrimalInfeasible"), st
+            # infeasible rule: cones kept, A x = b in least squares, status INFEASIBLE
+            assert status[i] == socp.Status.INFEASIBLE, (i, status[i], st)
+            assert viol[i] <= _VIOL_F64, (i, viol[i])
+            assert wres[i] > S64.infeasible_tol
+    # planted problems: the known optimum
+    off = N_RANDOM
+    np.testing.assert_allclose(x[off : off + N_PLANTED], xstar, atol=1e-4)
+    assert n_solved >= 1000
+    # every beyond-capacity problem is infeasible for both solvers
+    assert all(st != "Solved" for _, st in refs[-N_INFEASIBLE:])
+    assert np.all(status[-N_INFEASIBLE:] == socp.Status.INFEASIBLE)
+
+
+def test_infeasible_is_least_squares():
+    """INFEASIBLE lanes minimise J + rho/2 |A x - b|^2 over the cones (checked with Clarabel)."""
+    progs, refs, _ = problems()
+    x, info = solve64()(progs)
+    rho = S64.elastic_penalty
+    idx = [i for i, (_, st) in enumerate(refs) if st != "Solved"][:8]
+    for i in idx:
+        p = lane(progs, i)
+        pe = socp.ConeProgram(P=p.P + rho * p.A.T @ p.A, q=p.q - rho * p.A.T @ p.b, A=np.zeros((0, 9)), b=np.zeros(0), G=p.G, h=p.h)
+        xr, st = clarabel_solve(pe, DIMS, tol=1e-10)
+        assert st == "Solved"
+        f = lambda v: 0.5 * v @ pe.P @ v + pe.q @ v  # noqa: E731
+        assert f(np.asarray(x[i])) <= f(xr) + 1e-8 * abs(f(xr)), (i, f(np.asarray(x[i])), f(xr))
+
+
+def test_vmap_solve_equals_solve_batch():
+    progs, _, _ = problems()
+    sl = slice(N_RANDOM - 16, N_RANDOM + 16)
+    p = jax.tree.map(lambda a: a[sl], progs)
+    xb, ib = jax.tree.map(lambda a: a[sl], solve64()(progs))
+    xv, iv = jax.jit(jax.vmap(lambda pr: socp.solve(pr, DIMS, settings=S64)))(p)
+    np.testing.assert_array_equal(np.asarray(ib.status), np.asarray(iv.status))
+    np.testing.assert_allclose(np.asarray(xb), np.asarray(xv), atol=1e-6)
+
+
+def test_float32():
+    progs, refs, _ = problems()
+    n = 512
+    p32 = jax.tree.map(lambda a: a[:n].astype(jnp.float32), progs)
+    x, info = jax.jit(lambda p: socp.solve_batch(p, DIMS, settings=S32))(p32)
+    assert x.dtype == jnp.float32
+    x64 = np.asarray(x, np.float64)
+    status = np.asarray(info.status)
+    solved = np.array([st == "Solved" for _, st in refs[:n]])
+    assert np.mean(status[solved] == socp.Status.CONVERGED) >= 0.97
+    for i in np.nonzero(solved & (status == socp.Status.CONVERGED))[0]:
+        p = lane(progs, i)  # the f64 data
+        viol = float(socp.cone_violation(p.h - p.G @ x64[i], DIMS))
+        assert viol <= _VIOL_F32 and np.linalg.norm(p.A @ x64[i] - p.b) <= _VIOL_F32 * 10, (i, viol)
+        fr = objective(p, refs[i][0])
+        assert abs(objective(p, x64[i]) - fr) <= 1e-4 * max(1.0, abs(fr))
+
+
+def test_warm_start_and_closed_form_elimination():
+    """Next control step (wrench moved ~1 %), warm from the previous solution, with the
+    closed-form squeeze-mode null space: same answer as a cold Householder solve, fewer iterations."""
+    progs, refs, _ = problems()
+    p = progs
+    x, info = solve64()(p)
+    p2 = p.replace(b=p.b * 1.01)
+    cold_x, cold = solve64()(p2)
+    el = jax.vmap(lambda pr: rp.allocation_elimination(_positions(pr), pr.b))(p2)
+    warm_x, warm = solve64_warm_elim()(p2, x, el)
+    ok = (np.asarray(cold.status) == 0) & (np.asarray(info.status) == 0)
+    assert ok.mean() > 0.8
+    assert np.all(np.asarray(warm.status)[ok] == 0)
+    np.testing.assert_allclose(np.asarray(warm_x)[ok], np.asarray(cold_x)[ok], atol=1e-4)
+    assert np.mean(np.asarray(warm.iterations)[ok]) < np.mean(np.asarray(cold.iterations)[ok])
+
+
+# Lanes for the gradient tests: realistic (constraints mostly inactive) and planted
+# with 1 or 2 active cones (non-degenerate: LICQ and strict complementarity hold).
+_FD_LANES = (0, 2, 3, N_RANDOM + 0, N_RANDOM + 1, N_RANDOM + 3, N_RANDOM + 4)
+
+
+@functools.cache
+def grad64():
+    loss = lambda pb, c: jnp.sum(c * socp.solve_batch(pb, DIMS, settings=S64)[0])  # noqa: E731
+    return jax.jit(jax.grad(loss))
+
+
+def test_gradients_match_finite_differences():
+    """Reverse-mode (implicit) gradient w.r.t. P, q, A, b, G, h vs central differences."""
+    progs, _, _ = problems()
+    B = progs.q.shape[0]
+    rng = np.random.default_rng(3)
+    c = jnp.asarray(rng.normal(size=(B, 9)))
+    g = grad64()(progs, c)
+    lanes = np.asarray(_FD_LANES)
+    eps = 1e-6
+    for name in ("P", "q", "A", "b", "G", "h"):
+        d = np.zeros(getattr(progs, name).shape)
+        d[lanes] = rng.normal(size=(len(lanes),) + d.shape[1:])
+        if name == "P":
+            d = d + np.swapaxes(d, 1, 2)
+        d = jnp.asarray(d)
+        fp = jnp.sum(c * solve64()(progs.replace(**{name: getattr(progs, name) + eps * d}))[0], axis=1)
+        fm = jnp.sum(c * solve64()(progs.replace(**{name: getattr(progs, name) - eps * d}))[0], axis=1)
+        fd = np.asarray((fp - fm) / (2 * eps))[lanes]
+        terms = np.asarray((getattr(g, name) * d).reshape(B, -1))[lanes]
+        an = terms.sum(axis=1)
+        scale = np.maximum(np.abs(fd), 1e-3 * np.abs(terms).sum(axis=1)) + 1e-4
+        assert np.all(np.abs(fd - an) / scale < _GRAD_RTOL), (name, fd, an)
+
+
+def test_vmap_grad_equals_batched_jacobian():
+    progs, _, _ = problems()
+    batch = jax.tree.map(lambda a: a[np.asarray(_FD_LANES[1:5])], progs)
+    jac = jax.jit(jax.jacrev(lambda b: socp.solve_batch(batch.replace(b=b), DIMS, settings=S64)[0]))(batch.b)
+    vg = jax.jit(jax.vmap(jax.jacrev(lambda pr, b: socp.solve(pr.replace(b=b), DIMS, settings=S64)[0], argnums=1)))(batch, batch.b)
+    for i in range(4):
+        np.testing.assert_allclose(np.asarray(jac[i, :, i]), np.asarray(vg[i]), rtol=1e-7, atol=1e-9)
+        for j in range(4):
+            if j != i:
+                np.testing.assert_array_equal(np.asarray(jac[i, :, j]), 0.0)
+
+
+def test_gradients_finite_when_active_or_infeasible():
+    """Planted active constraints and INFEASIBLE (elastic) lanes: finite gradients everywhere."""
+    progs, _, _ = problems()
+    g = grad64()(progs, jnp.ones((progs.q.shape[0], 9)))
+    for leaf in jax.tree.leaves(g):
+        assert np.all(np.isfinite(np.asarray(leaf)))
