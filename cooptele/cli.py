@@ -6,8 +6,6 @@ Writes the trajectory (``trajectory.npz``), the resolved config
 
 from __future__ import annotations
 
-import json
-import math
 import sys
 import time
 from enum import Enum
@@ -62,7 +60,6 @@ def fly(
     jax.config.update("jax_enable_x64", cfg.precision == "float64")
     import jax.numpy as jnp
     import numpy as np
-    import yaml
 
     from cooptele.model.geometry import sample_offsets
     from cooptele.reports import figures as figs
@@ -101,13 +98,10 @@ def fly(
     met["team_radius_m"] = figs.team_radius(cfg)
     met["contact_offsets_m"] = np.asarray(sample.offsets).tolist()
 
+    from cooptele.reports.output import write_flight
+
     arrays = {k: np.asarray(v) for k, v in log.__dict__.items()}
-    np.savez_compressed(out / "trajectory.npz", **arrays)
-    (out / "config.yaml").write_text(yaml.safe_dump(json.loads(cfg.model_dump_json()), sort_keys=False))
-    (out / "metrics.json").write_text(json.dumps(met, indent=2))
-    written = [out / "trajectory.npz", out / "config.yaml", out / "metrics.json"]
-    if figures:
-        written += figs.write_all(arrays, cfg, out)
+    written = write_flight(out, arrays, cfg, met, figures)
 
     table = Table(title=f"{cfg.name}: {s.steps * s.t_control:.1f} s flown in {wall:.1f} s wall")
     table.add_column("metric")

@@ -189,10 +189,8 @@ def mission(
     cfg, s, mp = _setup(config, overrides, time_limit)
     import jax
     import jax.numpy as jnp
-    import yaml
 
     from cooptele.master import operator as op
-    from cooptele.reports import figures as figs
     from cooptele.reports import mission_figures as mf
     from cooptele.sim import mission as ms
 
@@ -233,12 +231,10 @@ def mission(
     met["contact_offsets_m"] = np.asarray(sample.offsets).tolist()
     met["subject"] = {k: np.asarray(v).tolist() for k, v in subject.__dict__.items()}
     arrays = ms.log_arrays(log)
-    np.savez_compressed(out / "trajectory.npz", **arrays)
-    (out / "config.yaml").write_text(yaml.safe_dump(json.loads(cfg.model_dump_json()), sort_keys=False))
-    (out / "metrics.json").write_text(json.dumps(met, indent=2))
-    written = [out / "trajectory.npz", out / "config.yaml", out / "metrics.json"]
+    from cooptele.reports.output import write_flight
+
+    written = write_flight(out, arrays, cfg, met, figures)
     if figures:
-        written += figs.write_all(arrays, cfg, out)
         written += mf.write_mission(arrays, cfg, out, met, feedback)
 
     table = Table(title=f"mission {cfg.name}, feedback {'on' if feedback else 'off'}: {wall:.1f} s wall")

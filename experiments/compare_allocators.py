@@ -28,7 +28,10 @@ from cooptele.sim import build, loop  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = {
     "paper": {},
-    # a stressed variant: weaker suction cup, tighter joint cone, faster mission
+    # a moderately stressed variant: weaker suction cup, tighter joint cone, faster mission
+    "moderate": {"contacts.adhesion.k_m": 60.0, "vehicles.cone_half_angle_deg": 20.0,
+                 "reference.duration": 16.0, "flight.duration": 18.0},
+    # a stressed variant: the joint cone tighter than the tilt the manoeuvre needs
     "stressed": {"contacts.adhesion.k_m": 60.0, "vehicles.cone_half_angle_deg": 12.0,
                  "reference.duration": 16.0, "flight.duration": 18.0},
 }
@@ -48,6 +51,7 @@ def main():
     ap.add_argument("--samples", type=int, default=64)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=ROOT / "docs/results/issue3")
+    ap.add_argument("--scenarios", nargs="*", default=list(SCENARIOS), choices=list(SCENARIOS))
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     base = load_config(ROOT / "configs/paper.yaml")
@@ -55,7 +59,8 @@ def main():
     keys = jax.random.split(jax.random.key(args.seed), args.samples)
     offsets = jax.vmap(lambda k: sample_offsets(k, base.vehicles.count, r))(keys)
     rows, lines = {}, []
-    for scen, over in SCENARIOS.items():
+    scenarios = {k: SCENARIOS[k] for k in args.scenarios}
+    for scen, over in scenarios.items():
         for solver in ("closed_form", "ipm"):
             cfg = validate(base.model_dump(), {**over, "allocation.solver": solver})
             m, wall = fly_all(cfg, offsets)
@@ -72,8 +77,8 @@ def main():
     lines.append(f"Closed-form vs constrained (ipm) allocation in the loop, {args.samples} samples with contact "
                  f"offsets up to 10 % of the object size (seed {args.seed}).\n")
     lines.append("Command: `.venv/bin/python experiments/compare_allocators.py "
-                 f"--samples {args.samples} --seed {args.seed}`\n")
-    for scen, over in SCENARIOS.items():
+                 f"--samples {args.samples} --seed {args.seed} --scenarios {' '.join(args.scenarios)}`\n")
+    for scen, over in scenarios.items():
         lines.append(f"\n### {scen} {json.dumps(over) if over else '(configs/paper.yaml as is)'}\n")
         lines.append("| quantity | closed_form | ipm |\n| --- | --- | --- |")
         a, b = rows[(scen, "closed_form")], rows[(scen, "ipm")]

@@ -5,7 +5,6 @@ import numpy as np
 from cooptele.allocation import closed_form, ipm
 from cooptele.allocation.constraints import margins
 from cooptele.allocation.problem import AllocationProblem, Status
-from cooptele.sim import loop
 
 from helpers import FLY, paper_setup
 

@@ -1,7 +1,6 @@
 """Grasp geometry and the grasp matrix (3)."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
