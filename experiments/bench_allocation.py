@@ -30,6 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from cooptele.allocation import clarabel_ref
+
 from cooptele.allocation import random_problems as rp
 from cooptele.allocation import socp
 
@@ -50,34 +52,6 @@ def _timeit(fn, args, repeats):
         jax.block_until_ready(fn(*args))
         times.append(time.perf_counter() - t0)
     return float(np.median(times)), out
-
-
-def _clarabel(prog, dims, tol=1e-9):
-    """(x, status, solve_time_s, total_time_s) of one problem (numpy arrays)."""
-    import clarabel
-    import scipy.sparse as sp
-
-    t0 = time.perf_counter()
-    P = np.asarray(prog.P, float)
-    cones = [clarabel.ZeroConeT(prog.A.shape[0])]
-    if dims.n_lin:
-        cones.append(clarabel.NonnegativeConeT(dims.n_lin))
-    cones += [clarabel.SecondOrderConeT(d) for d in dims.soc]
-    st = clarabel.DefaultSettings()
-    st.verbose = False
-    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
-    solver = clarabel.DefaultSolver(
-        sp.triu(sp.csc_matrix(0.5 * (P + P.T))).tocsc(),
-        np.asarray(prog.q, float),
-        sp.csc_matrix(np.vstack([prog.A, prog.G]).astype(float)),
-        np.concatenate([prog.b, prog.h]).astype(float),
-        cones,
-        st,
-    )
-    t1 = time.perf_counter()
-    r = solver.solve()
-    t2 = time.perf_counter()
-    return np.array(r.x), str(r.status), t2 - t1, t2 - t0
 
 
 def _objective(prog, x):
@@ -183,7 +157,7 @@ def main(argv=None):
         for kind, data, d in (("socp", socp_np, dims), ("poly", poly_np, pdims)):
             solve_t, total_t, status = [], [], []
             for i in range(max(na, args.clarabel_n)):
-                x, st, ts, tt = _clarabel(one(data, i), d)
+                x, st, ts, tt = clarabel_ref.solve(one(data, i), d)
                 refs[kind].append((x, st))
                 if i < args.clarabel_n:
                     solve_t.append(ts)

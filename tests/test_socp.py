@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 clarabel = pytest.importorskip("clarabel")
-import scipy.sparse as sp  # noqa: E402
+
+from cooptele.allocation import clarabel_ref  # noqa: E402
 
 from cooptele.allocation import random_problems as rp  # noqa: E402
 from cooptele.allocation import socp  # noqa: E402
@@ -31,19 +32,7 @@ _GRAD_RTOL = 1e-4
 
 
 def clarabel_solve(prog, dims, tol=1e-9):
-    P = np.asarray(prog.P, float)
-    cones = [clarabel.ZeroConeT(prog.A.shape[0])]
-    if dims.n_lin:
-        cones.append(clarabel.NonnegativeConeT(dims.n_lin))
-    cones += [clarabel.SecondOrderConeT(d) for d in dims.soc]
-    st = clarabel.DefaultSettings()
-    st.verbose = False
-    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
-    A = np.vstack([np.asarray(prog.A, float), np.asarray(prog.G, float)])
-    b = np.concatenate([np.asarray(prog.b, float), np.asarray(prog.h, float)])
-    s = clarabel.DefaultSolver(sp.triu(sp.csc_matrix(0.5 * (P + P.T))).tocsc(), np.asarray(prog.q, float), sp.csc_matrix(A), b, cones, st)
-    r = s.solve()
-    return np.array(r.x), str(r.status)
+    return clarabel_ref.solve(prog, dims, tol)[:2]
 
 
 def objective(prog, x):
