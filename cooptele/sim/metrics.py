@@ -117,8 +117,8 @@ def to_dict(m: Metrics) -> dict:
     for k, v in m.__dict__.items():
         v = np.asarray(v)
         if k in ("violation_fraction", "worst_margin"):
-            unit = {"violation_fraction": lambda u: "fraction", "worst_margin": lambda u: u}[k]
-            out[k] = {f"{n}": {"value": float(x), "unit": unit(u)} for n, u, x in zip(NAMES, UNITS, v)}
+            out[k] = {n: {"value": float(x), "unit": "fraction" if k == "violation_fraction" else u}
+                      for n, u, x in zip(NAMES, UNITS, v)}
         elif v.dtype == bool:
             out[k] = bool(v)
         else:
