@@ -84,7 +84,8 @@ def main(argv=None):
     ap.add_argument("--precision", choices=["f64", "f32"], default="f64")
     ap.add_argument("--tol", type=float, default=None, help="all solvers; default 1e-6 (f64) / 1e-4 (f32)")
     ap.add_argument("--iterations", type=int, default=14, help="ours, main phase (fixed count)")
-    ap.add_argument("--chunk", type=int, default=None, help="ours: lanes per chunk; default 256 on CPU, none on GPU")
+    ap.add_argument("--chunk", type=int, default=None, help="ours: lanes per chunk; default 32 on CPU, none on GPU")
+    ap.add_argument("--buffer", type=int, default=None, help="ours: straggler/elastic buffer lanes; default 4 x chunk")
     ap.add_argument("--qpax-max-iter", type=int, default=30)
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
     ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
@@ -102,7 +103,7 @@ def main(argv=None):
     base = socp.F64 if f64 else socp.F32
     settings = base.replace(tol=tol, iterations=args.iterations)
     main_only = settings.replace(elastic=False)
-    chunk = args.chunk if args.chunk is not None else (256 if jax.default_backend() == "cpu" else None)
+    chunk = args.chunk if args.chunk is not None else (32 if jax.default_backend() == "cpu" else None)
 
     dims = rp.allocation_dims(3)
     bmax = max(args.batches + [args.accuracy_n, args.clarabel_n])
@@ -116,8 +117,8 @@ def main(argv=None):
     # "_main_phase": elastic phase off, i.e. the cost when no lane is infeasible (the usual
     # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
     for nm, st in (("", settings), ("_main_phase", main_only)):
-        solvers["socp" + nm] = (jax.jit(lambda p, st=st: socp.solve_batch(p, dims, settings=st, chunk=chunk)), "socp")
-        solvers["ours_poly" + nm] = (jax.jit(lambda p, st=st: socp.solve_batch(p, pdims, settings=st, chunk=chunk)), "poly")
+        solvers["socp" + nm] = (jax.jit(lambda p, st=st: socp.solve_batch(p, dims, settings=st, chunk=chunk, buffer=args.buffer)), "socp")
+        solvers["ours_poly" + nm] = (jax.jit(lambda p, st=st: socp.solve_batch(p, pdims, settings=st, chunk=chunk, buffer=args.buffer)), "poly")
     notes = {}
     if "qpax" not in args.skip:
         try:
@@ -225,6 +226,8 @@ def main(argv=None):
             "iterations": settings.iterations,
             "elastic_iterations": settings.elastic_iterations,
             "chunk": chunk,
+            "buffer": args.buffer,
+            "compact_after": settings.compact_after,
             "criterion": "relative: dual, primal residual and gap <= tol (see socp._converged)",
         },
         "qpax": {"backend": "explicit", "max_iter": args.qpax_max_iter, "criterion": "absolute |KKT|_inf <= tol"},

@@ -209,6 +209,62 @@ def test_warm_start_and_closed_form_elimination():
     assert np.mean(np.asarray(warm.iterations)[ok]) < np.mean(np.asarray(cold.iterations)[ok])
 
 
+# Problems the constrained allocation posed in real flights of configs/paper.yaml with
+# contact offsets at the full 10 %: the paper's mission as is (nothing active there), and
+# the issue-3 "moderate" variant (20 deg joint cone, weaker adhesion, the mission in 16 s)
+# where joint cone and adhesion constraints are active and some wrenches unreachable.
+_MODERATE = {"contacts.adhesion.k_m": 60.0, "vehicles.cone_half_angle_deg": 20.0,
+             "reference.duration": 16.0, "flight.duration": 18.0}
+
+
+@functools.cache
+def flight_problems():
+    from helpers import FLY, offsets_at_max, paper_cfg, paper_setup
+
+    from cooptele.allocation import flight_problems as fp
+
+    out = []
+    for over, n_samples, duration, every in (({}, 4, 3.0, 1), (_MODERATE, 2, None, 2)):
+        s = paper_setup(duration=duration, **{"allocation.solver": "ipm", **over})
+        off = jnp.asarray(offsets_at_max(paper_cfg(), n_samples, seed=7))
+        log = jax.jit(jax.vmap(lambda o: FLY(s.model, s.params, s.sample(o), s.ref_p, s.ref_v)[1]))(off)
+        prog, dims, elim, x0 = fp.programs(s.params, jax.tree.map(lambda a: a[:, ::every], log))
+        assert dims == DIMS
+        refs = [clarabel_solve(lane(prog, i), DIMS) for i in range(prog.q.shape[0])]
+        out.append((prog, elim, x0, refs))
+    return out
+
+
+def test_flight_problems_match_clarabel():
+    """>= 1000 problems from real flights (warm start, closed-form elimination, as in the
+    loop): objective 1e-6 rel., violation 1e-6 in f64, 1e-4 in f32; infeasible ones flagged."""
+    n_solved = n_active = n_infeasible = 0
+    for prog, elim, x0, refs in flight_problems():
+        x, info = solve64_warm_elim()(prog, x0, elim)
+        x, status, z = np.asarray(x), np.asarray(info.status), np.asarray(info.z)
+        x32, i32 = jax.jit(lambda p, x0, el: socp.solve_batch(p, DIMS, x0=x0, elim=el, settings=S32))(
+            *jax.tree.map(lambda a: a.astype(jnp.float32), (prog, x0, elim)))
+        x32, s32 = np.asarray(x32, np.float64), np.asarray(i32.status)
+        for i, (xr, st) in enumerate(refs):
+            p = lane(prog, i)
+            if st != "Solved":
+                assert st in ("PrimalInfeasible", "AlmostPrimalInfeasible"), st
+                assert status[i] == socp.Status.INFEASIBLE and s32[i] == socp.Status.INFEASIBLE, (i, status[i], s32[i])
+                assert info.cone_violation[i] <= _VIOL_F64
+                n_infeasible += 1
+                continue
+            n_solved += 1
+            n_active += bool(z[i].max() > 1e-6)
+            fr = objective(p, xr)
+            assert status[i] == socp.Status.CONVERGED, (i, status[i])
+            assert abs(objective(p, x[i]) - fr) <= _OBJ_RTOL * max(1.0, abs(fr)), (i, objective(p, x[i]), fr)
+            assert info.cone_violation[i] <= _VIOL_F64 and info.wrench_residual[i] <= _VIOL_F64
+            assert s32[i] == socp.Status.CONVERGED, (i, s32[i])
+            assert float(socp.cone_violation(p.h - p.G @ x32[i], DIMS)) <= _VIOL_F32
+            assert abs(objective(p, x32[i]) - fr) <= 1e-4 * max(1.0, abs(fr))
+    assert n_solved >= 1000 and n_active >= 100 and n_infeasible >= 10, (n_solved, n_active, n_infeasible)
+
+
 # Lanes for the gradient tests: realistic (constraints mostly inactive) and planted
 # with 1 or 2 active cones (non-degenerate: LICQ and strict complementarity hold).
 _FD_LANES = (0, 2, 3, N_RANDOM + 0, N_RANDOM + 1, N_RANDOM + 3, N_RANDOM + 4)

@@ -27,6 +27,12 @@ Algorithm (CVXOPT ``coneqp`` / ECOS style):
   (rho = ``elastic_penalty``), in coordinates x = x_p + N a + R y / sqrt(rho),
   R = A^+, so the penalty is |y|^2 / 2. Status INFEASIBLE when that solution leaves |A x - b| above
   ``infeasible_tol``; MAX_ITER otherwise.
+- **Straggler buffers.** With many lanes, every lane runs ``compact_after``
+  iterations; the unconverged ones are then gathered (argsort, fixed-size
+  buffers, a while_loop over as many buffers as they fill) to finish the main
+  phase, and again for the elastic phase, each buffer stopping once all its
+  lanes are done. Converged lanes cost nothing more; the per-lane arithmetic is
+  unchanged.
 - **Gradients by implicit differentiation** (``jax.custom_vjp``), never by
   unrolling: the backward pass linearises the KKT conditions with the
   complementarity relaxed to s o z = kappa e (``kappa`` a setting), at a point
@@ -138,6 +144,13 @@ class SolverSettings:
       refine: one step of iterative refinement of each Newton solve in the main
         phase (always on in the elastic phase); keeps the dual residual falling
         when H = P + G^T W^-2 G becomes ill-conditioned near the solution.
+      compact_after: with L >= 8 lanes, the main phase runs this many iterations on
+        every lane; the lanes still unconverged then (stragglers) are gathered into
+        buffers of ceil(compact_fraction * L) lanes that finish the remaining
+        iterations, and the elastic phase runs on such buffers too, each buffer
+        stopping as soon as all its lanes converged. Per lane the arithmetic is
+        that of the plain fixed-count loop; only the work on converged lanes is
+        saved. compact_fraction = 0 turns it off.
     """
 
     iterations: int = static_field(default=20)
@@ -152,6 +165,8 @@ class SolverSettings:
     refine: bool = static_field(default=True)
     dual_tol: float | None = static_field(default=None)
     step_fraction: float = static_field(default=0.99)
+    compact_after: int = static_field(default=8)
+    compact_fraction: float = static_field(default=0.125)
 
 
 F64 = SolverSettings()
@@ -696,12 +711,14 @@ def _ipm_step(core, it, lay, degree, settings, kappa=None, refine=False):
     )
 
 
-def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False):
+def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, early_exit=False):
     """n_iter steps in lax.scan; a lane freezes (jnp.where) once converged.
 
-    With kappa: Newton steps towards the relaxed point, no convergence test."""
+    With kappa: Newton steps towards the relaxed point, no convergence test.
+    early_exit: a while_loop that also stops once every lane is done (for
+    compacted buffers, outside vmap; same per-lane arithmetic)."""
 
-    def body(it, _):
+    def body(it):
         if kappa is None:
             rx, rz, gap, terms = _residuals(core, it)
             it = it.replace(done=it.done | _converged(core, it, rx, rz, gap, terms, settings.tol, dual_tol=settings.dual_tol))
@@ -713,12 +730,51 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False):
         new = jax.tree.map(lambda n, o: jnp.where(keep, o, n), new, it)
         if kappa is None:
             new = new.replace(done=new.done | (~ok & _converged(core, it, rx, rz, gap, terms, settings.tol, loose=True, dual_tol=settings.dual_tol)))
-        return new, None
+        return new
 
-    it, _ = lax.scan(body, it, None, length=n_iter)
+    if early_exit and kappa is None:
+        _, it = lax.while_loop(lambda c: (c[0] < n_iter) & ~jnp.all(c[1].done), lambda c: (c[0] + 1, body(c[1])), (0, it))
+    else:
+        it, _ = lax.scan(lambda c, _: (body(c), None), it, None, length=n_iter)
     rx, rz, gap, terms = _residuals(core, it)
     it = it.replace(done=it.done | _converged(core, it, rx, rz, gap, terms, settings.tol, dual_tol=settings.dual_tol))
     return it, (rx, rz, gap)
+
+
+_COMPACT_MIN_LANES = 8
+
+
+def _capacity(L, settings):
+    """Lanes per straggler buffer, or 0 when compaction is off for L lanes."""
+    if settings.compact_fraction <= 0 or L < _COMPACT_MIN_LANES:
+        return 0
+    return max(1, int(np.ceil(settings.compact_fraction * L)))
+
+
+def _on_lanes(fn, tree, need, capacity):
+    """tree with fn applied to the lanes where ``need`` (L,) holds, ``capacity`` lanes at a time.
+
+    fn(sub, active) -> sub maps a lane-last tree of ``capacity`` lanes to one of the
+    same structure; active (capacity,) marks the slots holding a needed lane (the
+    others hold copies of some lane and are discarded). Rounds run in a while_loop,
+    as many as the needed lanes fill: none when no lane needs it."""
+    L = need.shape[0]
+    n = jnp.sum(need.astype(jnp.int32))
+    order = jnp.argsort(~need, stable=True).astype(jnp.int32)  # needed lanes first, in lane order
+    rounds_max = -(-L // capacity)
+    order = jnp.concatenate([order, jnp.full(rounds_max * capacity - L, L, jnp.int32)])
+    slot = jnp.arange(capacity, dtype=jnp.int32)
+
+    def one_round(r, t):
+        idx = lax.dynamic_slice(order, (r * capacity,), (capacity,))
+        active = r * capacity + slot < n
+        src = jnp.minimum(idx, L - 1)
+        sub = jax.tree.map(lambda a: jnp.take(a, src, axis=-1), t)
+        new = fn(sub, active)
+        dst = jnp.where(active, idx, L)  # inactive slots are dropped
+        return jax.tree.map(lambda a, b: a.at[..., dst].set(b, mode="drop"), t, new)
+
+    return lax.fori_loop(0, (n + capacity - 1) // capacity, one_round, tree)
 
 
 def _start(a, s, z):
@@ -800,13 +856,40 @@ class _Solution:
     gap: jax.Array
 
 
-def _phase1(prog, elim, x0, lay, degree, settings):
-    core = _reduced(prog, elim)
-    if x0 is None:
-        it = _cold_start(core, lay)
-    else:
-        it = _warm_start(core, _coords(elim.N, x0 - elim.x_p), lay, settings.warm_margin)
-    it, (rx, rz, gap) = _run(core, it, lay, degree, settings, settings.iterations, refine=settings.refine)
+def _map_chunks(fn, tree, chunk):
+    """fn over ``chunk``-lane slices of a lane-last tree (lax.map); L a multiple of chunk."""
+    L = jax.tree.leaves(tree)[0].shape[-1]
+    nc = L // chunk
+    to = lambda a: jnp.moveaxis(a.reshape(a.shape[:-1] + (nc, chunk)), -2, 0)  # noqa: E731
+    back = lambda a: jnp.moveaxis(a, 0, -2).reshape(a.shape[1:-1] + (L,))  # noqa: E731
+    return jax.tree.map(back, lax.map(fn, jax.tree.map(to, tree)))
+
+
+def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0):
+    """Main phase. chunk: the first ``compact_after`` iterations run ``chunk`` lanes at a
+    time (cache); cap: lanes per straggler buffer (0: no buffers)."""
+    k0 = min(settings.compact_after, settings.iterations) if cap else settings.iterations
+
+    def head(t):
+        p, e, x = t
+        core = _reduced(p, e)
+        if x is None:
+            it = _cold_start(core, lay)
+        else:
+            it = _warm_start(core, _coords(e.N, x - e.x_p), lay, settings.warm_margin)
+        return core, _run(core, it, lay, degree, settings, k0, refine=settings.refine)[0]
+
+    core, it = _map_chunks(head, (prog, elim, x0), chunk) if chunk else head((prog, elim, x0))
+    if k0 < settings.iterations:
+
+        def finish(sub, active):
+            c, i = sub
+            i, _ = _run(c, i.replace(done=i.done | ~active), lay, degree, settings, settings.iterations - k0,
+                        refine=settings.refine, early_exit=True)
+            return c, i
+
+        _, it = _on_lanes(finish, (core, it), ~it.done, cap)
+    rx, rz, gap, _ = _residuals(core, it)
     return _Solution(
         x=elim.x_p + _mv(elim.N, it.a),
         s=it.s,
@@ -820,10 +903,16 @@ def _phase1(prog, elim, x0, lay, degree, settings):
     )
 
 
-def _phase2(prog, elim, sol1, lay, degree, settings):
-    """Elastic re-solve of lanes the main phase left unconverged (converged lanes kept)."""
+def _phase2(prog, elim, sol1, lay, degree, settings, active=None):
+    """Elastic re-solve of lanes the main phase left unconverged (converged lanes kept).
+
+    active: lanes to solve (the others start done); with it the loop exits early."""
     core = _elastic(prog, elim, settings.elastic_penalty)
-    it, (rx, rz, gap) = _run(core, _cold_start(core, lay), lay, degree, settings, settings.elastic_iterations, refine=True)
+    it = _cold_start(core, lay)
+    if active is not None:
+        it = it.replace(done=~active | (sol1.status == Status.CONVERGED))
+    it, (rx, rz, gap) = _run(core, it, lay, degree, settings, settings.elastic_iterations, refine=True,
+                             early_exit=active is not None)
     x = elim.x_p + _mv(_elastic_basis(elim, settings.elastic_penalty), it.a)
     res = jnp.sqrt(jnp.sum((_mv(prog.A, x) - prog.b) ** 2, axis=0))
     # INFEASIBLE needs the cones met (primal residual within 1e3 tol, relative);
@@ -846,18 +935,57 @@ def _phase2(prog, elim, sol1, lay, degree, settings):
     return jax.tree.map(lambda a, b: jnp.where(keep, a, b), sol1, sol2)
 
 
-def _forward(prog, elim, x0, dims, settings):
-    """Both phases on lane-last data; the elastic phase only if some lane needs it."""
+def _forward(prog, elim, x0, dims, settings, chunk=None, buffer=None):
+    """Both phases on lane-last data (L a multiple of chunk, if given); the elastic
+    phase only on lanes that need it: gathered into buffers of ``buffer`` lanes
+    (default ``compact_fraction`` of L) when there are many lanes, else behind a
+    lax.cond."""
     lay, deg = _layout_internal(dims), dims.degree
-    sol = _phase1(prog, elim, x0, lay, deg, settings)
-    if settings.elastic:
-        sol = lax.cond(
-            jnp.all(sol.status == Status.CONVERGED),
-            lambda s: s,
-            lambda s: _phase2(prog, elim, s, lay, deg, settings),
-            sol,
-        )
-    return sol
+    L = prog.q.shape[-1]
+    cap = _capacity(L, settings) if buffer is None or settings.compact_fraction <= 0 else min(buffer, L)
+    if chunk and not cap:  # compaction off: each chunk on its own, as without buffers
+        return _map_chunks(lambda t: _forward(t[0], t[1], t[2], dims, settings), (prog, elim, x0), chunk)
+    sol = _phase1(prog, elim, x0, lay, deg, settings, chunk, cap)
+    if not settings.elastic:
+        return sol
+    if cap:
+
+        def elastic(sub, active):
+            p, e, s1 = sub
+            return p, e, _phase2(p, e, s1, lay, deg, settings, active)
+
+        return _on_lanes(elastic, (prog, elim, sol), sol.status != Status.CONVERGED, cap)[2]
+    return lax.cond(
+        jnp.all(sol.status == Status.CONVERGED),
+        lambda s: s,
+        lambda s: _phase2(prog, elim, s, lay, deg, settings),
+        sol,
+    )
+
+
+@functools.lru_cache(maxsize=None)
+def _one_lane_forward(dims: ConeDims, settings: SolverSettings, warm: bool):
+    """_forward of one problem (lane axis of size 1) whose ``jax.vmap`` solves the whole
+    batch as lanes (batch axis moved to the lane axis): the lane-last layout, and the
+    straggler and elastic buffers, survive vmap (a plain vmap would turn the elastic
+    lax.cond into a select that always runs it, and put the batch on the major axis)."""
+
+    @jax.custom_batching.custom_vmap
+    def fwd(prog, elim, x0):
+        return _forward(prog, elim, x0 if warm else None, dims, settings)
+
+    @fwd.def_vmap
+    def _rule(axis_size, in_batched, prog, elim, x0):
+        def to_lanes(a, batched):
+            a = a[..., 0]
+            return jnp.moveaxis(a, 0, -1) if batched else jnp.broadcast_to(a[..., None], a.shape + (axis_size,))
+
+        args = jax.tree.map(to_lanes, (prog, elim, x0), tuple(in_batched))
+        sol = _forward(args[0], args[1], args[2] if warm else None, dims, settings)
+        out = jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0)[..., None], sol)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return fwd
 
 
 # ---------------------------------------------------------------------------
@@ -1004,37 +1132,31 @@ def solve(
       elim: x_p, N, R of A x = b (e.g. closed form); None: Householder QR of A.
       settings: static settings (``F64`` default; ``F32`` for float32).
 
-    ``jax.vmap(solve)`` works, but :func:`solve_batch` is faster (lanes on the
-    minor axis) and runs the elastic phase only when a lane needs it (under
-    vmap a batched ``lax.cond`` becomes a select and always runs both phases).
+    Under ``jax.vmap`` the forward solve has its own batching rule
+    (``jax.custom_batching.custom_vmap``): the batch becomes the lane axis, as in
+    :func:`solve_batch` without chunks, so stragglers and the elastic phase run
+    on gathered buffers only. Write the flight for one sample and vmap it.
     """
     out = _solve_lanes(_lanes(prog), dims, None if x0 is None else x0[..., None], None if elim is None else _lanes(elim), settings)
     return _unlanes(out)
 
 
-def _solve_lanes(prog, dims, x0, elim, settings, chunk=None):
+def _solve_lanes(prog, dims, x0, elim, settings, chunk=None, buffer=None):
     prog_i, elim = _prepare(prog, dims, elim)
     ps = lax.stop_gradient(prog_i)
     x0s = None if x0 is None else lax.stop_gradient(x0)
     idims = _internal_dims(dims)
     L = prog.q.shape[-1]
-    if chunk is None or chunk >= L:
-        sol = _forward(ps, elim, x0s, idims, settings)
-    else:
-        nc = -(-L // chunk)
-        pad = nc * chunk - L
-
-        def to_chunks(a):
-            a = jnp.concatenate([a, jnp.repeat(a[..., -1:], pad, axis=-1)], axis=-1) if pad else a
-            return jnp.moveaxis(a.reshape(a.shape[:-1] + (nc, chunk)), -2, 0)
-
-        def from_chunks(a):
-            a = jnp.moveaxis(a, 0, -2)
-            return a.reshape(a.shape[:-2] + (nc * chunk,))[..., :L]
-
-        args = jax.tree.map(to_chunks, (ps, elim, x0s))
-        sol = lax.map(lambda t: _forward(t[0], t[1], t[2], idims, settings), args)
-        sol = jax.tree.map(from_chunks, sol)
+    if L == 1:  # solve(): one problem; under vmap the batch becomes lanes (custom_vmap)
+        warm = x0s is not None
+        sol = _one_lane_forward(idims, settings, warm)(ps, elim, x0s if warm else jnp.zeros_like(prog.q))
+    elif chunk is None or chunk >= L:
+        sol = _forward(ps, elim, x0s, idims, settings, buffer=buffer)
+    else:  # pad to whole chunks with copies of the last lane
+        pad = -(-L // chunk) * chunk - L
+        widen = lambda a: jnp.concatenate([a, jnp.repeat(a[..., -1:], pad, axis=-1)], axis=-1) if pad else a  # noqa: E731
+        ps, elim_c, x0c = jax.tree.map(widen, (ps, elim, x0s))
+        sol = jax.tree.map(lambda a: a[..., :L], _forward(ps, elim_c, x0c, idims, settings, chunk, buffer if buffer else 4 * chunk))
     return _finish(prog, prog_i, dims, elim, lax.stop_gradient(sol), settings)
 
 
@@ -1046,14 +1168,16 @@ def solve_batch(
     *,
     settings: SolverSettings = F64,
     chunk: int | None = None,
+    buffer: int | None = None,
 ):
     """:func:`solve` over a leading batch axis of every array in prog (and x0, elim).
 
     Same results as ``jax.vmap(solve)``; internally the batch is the minor axis.
-    chunk: solve ``chunk`` lanes at a time (``lax.map``): better cache use on a
-    CPU, and the elastic phase runs only in chunks that need it. None: one chunk
-    (best on a GPU).
+    chunk: the first ``compact_after`` iterations run ``chunk`` lanes at a time
+    (``lax.map``: better cache use on a CPU). None: one chunk (best on a GPU).
+    buffer: lanes per straggler / elastic buffer; default 4 * chunk, or
+    ``compact_fraction`` of the batch without chunks.
     """
     last = lambda t: None if t is None else jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), t)  # noqa: E731
-    x, info = _solve_lanes(last(prog), dims, last(x0), last(elim), settings, chunk)
+    x, info = _solve_lanes(last(prog), dims, last(x0), last(elim), settings, chunk, buffer)
     return jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), (x, info))

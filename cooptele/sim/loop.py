@@ -65,6 +65,11 @@ class StepLog:
     chi: jax.Array  # (n, 8) margins of (13)
     saturated: jax.Array  # rotors clipped this step
     alloc_status: jax.Array
+    # the allocation problem (16) of this step (object frame), so that it can be re-solved
+    # offline (tests compare the solver on these against a reference conic solver)
+    alloc_f_prev: jax.Array  # (n, 3) f_{k-1}
+    alloc_w: jax.Array  # (n, 3) predicted vehicle load
+    alloc_u: jax.Array  # (n, 3) unit directions of the linearised lower thrust bound
 
 
 def tool_body_ids(n: int):
@@ -97,7 +102,7 @@ def control(params: FlightParams, s: TeamState, ref: pose.PoseRef, f_prev_w):
     """The whole control chain of one step: (8) -> (16) -> (17)-(20) -> mixer.
 
     Returns (rotor thrusts (n, 4), allocated f (n, 3) world, f_E (6,), AllocationInfo, clipped count,
-    vehicle attitude errors (n,) rad: rotation angle of R_d^T R_i).
+    vehicle attitude errors (n,) rad: rotation angle of R_d^T R_i, the AllocationProblem solved).
     """
     f_e, acc_cmd = pose.pose_control(params.gains, params.nominal, s, ref)
     w = vehicle_load(params.vehicle.mass, s, acc_cmd, params.nominal.grasp.r)
@@ -112,7 +117,7 @@ def control(params: FlightParams, s: TeamState, ref: pose.PoseRef, f_prev_w):
     )
     thrust, n_sat = jax.vmap(attitude.mix, (None, 0, 0))(params.vehicle, lam, u_moment)
     att = jax.vmap(lambda a, b: so3.rotation_angle(a.T @ b))(r_d, s.R_v)
-    return thrust, f_w, f_e, info, jnp.sum(n_sat), att
+    return thrust, f_w, f_e, info, jnp.sum(n_sat), att, prob
 
 
 def hover_allocation(params: FlightParams, s: TeamState):
@@ -136,7 +141,7 @@ def control_period(model, params: FlightParams, grasp: Grasp, carry: Carry, k, r
     """Control step k then ``control_every`` physics steps under zero-order hold."""
     d0 = carry.data
     s = observe(d0.qpos, d0.qvel, grasp.neutral)
-    thrust, f_w, f_e, info, n_sat, veh_att = control(params, s, ref, carry.f_prev)
+    thrust, f_w, f_e, info, n_sat, veh_att, prob = control(params, s, ref, carry.f_prev)
     d1 = mjx.step(model, d0.replace(ctrl=thrust.reshape(-1).astype(d0.ctrl.dtype)))
     # Margins on what was applied: the produced thrust and the contact force from the
     # object acceleration MuJoCo computed at this state (qacc of the first sub-step).
@@ -162,7 +167,7 @@ def control_period(model, params: FlightParams, grasp: Grasp, carry: Carry, k, r
         t=k * params.dt * params.control_every, p=s.p, rpy=so3.rpy(s.R), v=s.v, p_d=ref.p,
         pos_err=pos_err, att_err=att_err, f_E=f_e, f_alloc=f_w, f_applied=f_applied_w,
         d_contact=d_contact, vehicle_rpy=jax.vmap(so3.rpy)(s.R_v), vehicle_att_err=veh_att, rotor_thrust=thrust, chi=chi,
-        saturated=n_sat, alloc_status=info.status,
+        saturated=n_sat, alloc_status=info.status, alloc_f_prev=prob.f_prev, alloc_w=prob.w, alloc_u=prob.u,
     )
     return new, log
 

@@ -446,7 +446,7 @@ def _period(model, params: FlightParams, mp: MissionParams, subject, grasp: Gras
     zero = jnp.zeros(3, d0.qpos.dtype)
     ds = carry.dev
     ref = pose.PoseRef(p=ds.x_d, v=dv.reference_rate(mp.device, ds), R=eye, w=zero)
-    thrust, f_w, f_e, info, n_sat, veh_att = loop.control(params, s, ref, carry.f_prev)
+    thrust, f_w, f_e, info, n_sat, veh_att, prob = loop.control(params, s, ref, carry.f_prev)
     d_ctrl = d0.replace(ctrl=thrust.reshape(-1).astype(d0.ctrl.dtype))
 
     # First tick: its physics step gives the qacc used for the applied contact force.
@@ -492,7 +492,7 @@ def _period(model, params: FlightParams, mp: MissionParams, subject, grasp: Gras
         t=k * t_c, p=s.p, rpy=so3.rpy(s.R), v=s.v, p_d=ref.p, pos_err=pos_err, att_err=att_err,
         f_E=f_e, f_alloc=f_w, f_applied=f_applied_w, d_contact=d_contact,
         vehicle_rpy=jax.vmap(so3.rpy)(s.R_v), vehicle_att_err=veh_att, rotor_thrust=thrust, chi=chi,
-        saturated=n_sat, alloc_status=info.status,
+        saturated=n_sat, alloc_status=info.status, alloc_f_prev=prob.f_prev, alloc_w=prob.w, alloc_u=prob.u,
     )  # fmt: skip
     return new, MissionLog(flight=flog, haptic=hlog)
 
