@@ -251,6 +251,44 @@ def mission(
         Console().print(f"wrote {p}", highlight=False)
 
 
+def _study_chunk(out: Path, c0: int, chunk: int) -> Path:
+    return out / "chunks" / f"chunk_{c0 // chunk:06d}.json"
+
+
+def _study_resume(out: Path, cfg, subjects, seed, chunk, periods, overrides) -> dict:
+    """Pin the study in ``out/study.json``; return {first subject: rows} of the chunks already
+    written (a chunk file that does not parse or holds other subjects is redone)."""
+    import hashlib
+
+    from cooptele.batch import store
+    from cooptele.config import ConfigError
+
+    body = {"config": json.loads(cfg.model_dump_json()), "subjects": subjects, "seed": seed, "chunk": chunk,
+            "periods": periods}
+    fp = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
+    man = out / "study.json"
+    if man.is_file():
+        old = json.loads(man.read_text() or "{}")
+        if old.get("fingerprint") != fp:
+            raise ConfigError(f"--out {out}: this folder holds a different study (fingerprint "
+                              f"{old.get('fingerprint', '?')}); choose another folder or delete it")
+    else:
+        store.atomic_write_text(man, json.dumps({"fingerprint": fp, "subjects": subjects, "seed": seed,
+                                                 "chunk": chunk, "overrides": overrides or []}, indent=2))
+    (out / "chunks").mkdir(exist_ok=True)
+    done = {}
+    for c0 in range(0, subjects, chunk):
+        path = _study_chunk(out, c0, chunk)
+        try:
+            rows = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        want = list(range(c0, min(c0 + chunk, subjects)))
+        if sorted({r["subject"] for r in rows}) == want and len(rows) == 2 * len(want):
+            done[c0] = rows
+    return done
+
+
 def study(
     config: Annotated[Path, typer.Argument(help="scenario YAML, e.g. configs/mission.yaml")],
     subjects: Annotated[int, typer.Option("--subjects", "-n", help="number of surrogate operators")] = 32,
@@ -270,7 +308,15 @@ def study(
     from cooptele.reports import mission_figures as mf
     from cooptele.sim import mission as ms
 
+    from cooptele.batch import store
+    from cooptele.config import ConfigError
+
     out.mkdir(parents=True, exist_ok=True)
+    try:
+        done_rows = _study_resume(out, cfg, subjects, seed, chunk, mp.periods, overrides)
+    except ConfigError as e:
+        Console(stderr=True).print(f"[red]config error[/red] {e}", highlight=False)
+        raise typer.Exit(2) from None
     cohort = ms.draw_cohort(cfg, mp, subjects, seed)
     runner = ms.BatchRunner(s, mp, segment=max(1, int(round(segment / s.t_control))))
     fb_on, fb_off = mp.feedback, ms.feedback_off(mp.feedback)
@@ -281,7 +327,12 @@ def study(
         task = bar.add_task("study (first chunk compiles)", total=subjects * mp.periods, info="")
         for c0 in range(0, subjects, chunk):
             idx = np.arange(c0, min(c0 + chunk, subjects))
+            if c0 in done_rows:  # resumed: this chunk was written by an earlier run
+                rows.extend(done_rows[c0])
+                bar.update(task, completed=(c0 + len(idx)) * mp.periods)
+                continue
             pad = np.concatenate([idx, np.full(chunk - len(idx), idx[-1])])  # one compiled shape
+            first = len(rows)
             part = ms.take(cohort, pad)
             both = ms.concat(part, part)
             fbp = ms.stack_feedback([fb_on] * chunk + [fb_off] * chunk)
@@ -318,6 +369,7 @@ def study(
                             ("cone", "thrust_max", "thrust_min", "fragility", "slip", "pull_off", "twist", "peel"),
                             g(met.flight.violation_fraction))},
                     })  # fmt: skip
+            store.atomic_write_text(_study_chunk(out, c0, chunk), json.dumps(rows[first:]))
             bar.update(task, completed=(c0 + len(idx)) * mp.periods)
     wall = time.perf_counter() - t0
     summary = summarise(rows)

@@ -114,6 +114,8 @@ def _write(tmp_path, body: dict) -> Path:
         ({"random": {"gains.epsilon": {"beta": [1, 2]}}}, "random.gains.epsilon: expected one of"),
         ({"grid": {"gains.epsilon": [-1.0]}}, "grid {'gains.epsilon': -1.0}: gains.epsilon: Input should be greater than or equal to 0"),
         ({"grid": {"vehicles.count": [3, 4]}}, "grid: an axis changes a static size"),
+        ({"timeseries": {"fields": ["pos_error"]}}, "timeseries.fields: unknown field 'pos_error'; known: t, p,"),
+        ({"timeseries": {"every": 0}}, "timeseries.every: Input should be greater than 0"),
     ],
 )
 def test_bad_sweep_input_refused_with_one_clear_line(tmp_path, body, message):
@@ -133,11 +135,8 @@ def test_output_folder_of_a_different_sweep_is_refused(reference, tmp_path):
     assert p.returncode == 2 and "holds a different sweep" in err and "Traceback" not in err
 
 
-@pytest.mark.parametrize("name, points", [("epsilon_ci", 6), ("kp_kd_ci", 4)])
-def test_shipped_grid_sweeps_run_with_summary_per_point(tmp_path, name, points):
-    sw = load_sweep(ROOT / f"configs/sweeps/{name}.yaml")
+def _grid_sweep_checks(sw, res, tmp_path, name, points):
     assert sw.n_points == points
-    res = run(sw, tmp_path / name)
     summ = pd.read_csv(tmp_path / name / "summary.csv")
     assert len(summ) == points and len(res) == points * sw.spec.samples
     assert {"failure_rate", "max_position_error_m.mean", "max_position_error_m.q95"} <= set(summ.columns)
@@ -145,6 +144,38 @@ def test_shipped_grid_sweeps_run_with_summary_per_point(tmp_path, name, points):
     off = res.groupby("draw")["offset0_t_m"].nunique()
     assert (off == 1).all()
     assert (tmp_path / name / "versions.json").exists()
+
+
+def test_shipped_kp_kd_grid_runs_with_summary_per_point(tmp_path):
+    sw = load_sweep(ROOT / "configs/sweeps/kp_kd_ci.yaml")
+    _grid_sweep_checks(sw, run(sw, tmp_path / "kp_kd_ci"), tmp_path, "kp_kd_ci", 4)
+
+
+def test_shipped_epsilon_grid_with_timeseries_equal_to_the_flight_log_downsampled(tmp_path):
+    """epsilon_ci keeps p, pos_err, att_err, f_alloc every 10 control steps: the rows equal
+    a separately flown sample's StepLog at steps 0, 10, 20, ...; the metrics those of fly."""
+    import jax
+
+    from cooptele.sim import build, loop
+
+    sw = load_sweep(ROOT / "configs/sweeps/epsilon_ci.yaml")
+    res = run(sw, tmp_path / "epsilon_ci")
+    _grid_sweep_checks(sw, res, tmp_path, "epsilon_ci", 6)  # the shipped epsilon sweep, CI-sized
+    ts = pd.read_parquet(tmp_path / "epsilon_ci" / "timeseries.parquet")
+    every, K = sw.spec.timeseries.every, build.control_steps(sw.base)
+    assert len(ts) == len(res) * (K // every)
+    assert {"sample", "step", "t_s", "p[0]", "p[2]", "pos_err", "f_alloc[2,2]"} <= set(ts.columns)
+    g = int(res["sample"].iloc[-1])  # the last grid point's last draw
+    row = res[res["sample"] == g].iloc[0]
+    s = build.setup(sw.configs[g // sw.spec.samples])
+    off = np.array([[row[f"offset{i}_t_m"], row[f"offset{i}_z_m"]] for i in range(3)])
+    m, log = jax.jit(loop.fly)(s.model, s.params, s.sample(off), s.ref_p, s.ref_v)
+    mine = ts[ts["sample"] == g]
+    np.testing.assert_array_equal(mine["step"].to_numpy(), np.arange(0, K, every))
+    np.testing.assert_allclose(mine["pos_err"].to_numpy(), np.asarray(log.pos_err)[::every], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(mine[["p[0]", "p[1]", "p[2]"]].to_numpy(), np.asarray(log.p)[::every], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(mine["f_alloc[2,2]"].to_numpy(), np.asarray(log.f_alloc)[::every, 2, 2], rtol=1e-9)
+    assert row["max_position_error_m"] == pytest.approx(float(m.max_position_error_m), rel=1e-9)
 
 
 def test_shipped_full_size_sweeps_validate():

@@ -104,16 +104,28 @@ def test_gradient_of_smooth_mission_loss_wrt_feedback_gain_and_kp_is_finite(worl
     assert np.all(np.abs(g) > 0), g
 
 
-def test_study_cli_tiny(tmp_path):
+def test_study_cli_tiny_and_resumable(tmp_path):
+    """3 subjects in chunks of 2; a lost chunk is recomputed alone and the tables are unchanged."""
     from cooptele.cli import app
 
     out = tmp_path / "study"
-    res = CliRunner().invoke(app, ["study", str(ROOT / PAPER), "--subjects", "2", "--chunk", "2", "--time-limit", "0.5",
-                                   "--segment", "0.5", "--out", str(out)])  # fmt: skip
+    args = ["study", str(ROOT / PAPER), "--subjects", "3", "--chunk", "2", "--time-limit", "0.5",
+            "--segment", "0.5", "--out", str(out)]  # fmt: skip
+    res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     table = json.loads((out / "table.json").read_text())
-    assert table["ours"]["on"]["subjects"] == 2 and table["ours"]["off"]["subjects"] == 2
+    assert table["ours"]["on"]["subjects"] == 3 and table["ours"]["off"]["subjects"] == 3
     assert table["paper"]["on"]["t_f"] == [26.88, 5.21]
     rows = (out / "subjects.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + 4
+    assert len(rows) == 1 + 6
     assert "Table I" in (out / "table.md").read_text()
+    # resume: chunk 1 lost, chunk 0 kept (its file is not rewritten)
+    (out / "chunks" / "chunk_000001.json").unlink()
+    mtime0 = (out / "chunks" / "chunk_000000.json").stat().st_mtime_ns
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert (out / "chunks" / "chunk_000000.json").stat().st_mtime_ns == mtime0
+    assert (out / "subjects.csv").read_text().strip().splitlines() == rows
+    # another study in the same folder is refused with one line
+    res = CliRunner().invoke(app, [*args[:-2], "--seed", "5", "--out", str(out)])
+    assert res.exit_code == 2 and "holds a different study" in res.output

@@ -101,8 +101,14 @@ class Engine:
     def _one(self, model_part, point, j):
         model = jax.tree.map(lambda s, p, a: s if a is None else p, self.model_shared, model_part, self.model_axes)
         params, sample, drawn = self._inputs(point, j)
-        metrics, _ = loop.fly(model, params, sample, self.ref_p[point], self.ref_v[point], record=False)
-        return metrics, sample.offsets, drawn
+        ts = self.sweep.spec.timeseries
+        if ts is None:
+            metrics, _ = loop.fly(model, params, sample, self.ref_p[point], self.ref_v[point], record=False)
+            series = {}
+        else:
+            metrics, series = loop.fly_downsampled(model, params, sample, self.ref_p[point], self.ref_v[point],
+                                                   ts.every, tuple(ts.fields))
+        return metrics, sample.offsets, drawn, series
 
     def _lanes(self, point, j):
         """One compiled vmap of exactly ``lanes`` samples."""
@@ -138,9 +144,27 @@ class Engine:
         return jax.tree.map(lambda x: np.asarray(x)[: len(g)], out)
 
 
+def series_frame(sweep: Sweep, g: np.ndarray, series: dict, t_control: float) -> pd.DataFrame:
+    """Long format: one row per (sample, kept control step); vector fields flattened
+    into columns ``name[i]`` / ``name[i,j]``."""
+    every = sweep.spec.timeseries.every
+    nb = next(iter(series.values())).shape[1]
+    cols = {"sample": np.repeat(g, nb), "step": np.tile(np.arange(nb) * every, len(g))}
+    cols["t_s"] = cols["step"] * t_control
+    for name in sweep.spec.timeseries.fields:
+        v = np.asarray(series[name])
+        flat = v.reshape(len(g) * nb, -1)
+        if v.ndim == 2:
+            cols[name] = flat[:, 0]
+            continue
+        for c, idx in enumerate(np.ndindex(*v.shape[2:])):
+            cols[f"{name}[{','.join(map(str, idx))}]"] = flat[:, c]
+    return pd.DataFrame(cols)
+
+
 def frame(sweep: Sweep, g: np.ndarray, out) -> pd.DataFrame:
     """One row per sample: its parameters, metrics and status flags."""
-    metrics, offsets, drawn = out
+    metrics, offsets, drawn = out[:3]
     s = sweep.spec.samples
     cols = {"sample": g, "point": g // s, "draw": g % s}
     for axis in sweep.axes:
@@ -195,7 +219,7 @@ def run(sweep: Sweep, out: Path, *, process_index: int = 0, process_count: int =
     store.check_manifest(out, manifest)
     chunk = sweep.spec.chunk
     todo = [(i, g) for i, g in chunks(sweep, chunk) if i % process_count == process_index]
-    missing = [(i, g) for i, g in todo if store.read_chunk(out, i, g) is None]
+    missing = [(i, g) for i, g in todo if not _chunk_done(sweep, out, i, g)]
     engine = None
     done = sum(len(g) for _, g in todo) - sum(len(g) for _, g in missing)
     if progress is not None:
@@ -204,8 +228,10 @@ def run(sweep: Sweep, out: Path, *, process_index: int = 0, process_count: int =
         if engine is None:
             engine = Engine(sweep, devices or jax.local_devices())
         t0 = time.perf_counter()
-        rows = frame(sweep, g, engine.run_chunk(g))
-        store.write_chunk(out, i, rows)
+        res = engine.run_chunk(g)
+        if sweep.spec.timeseries is not None:  # written first: the results chunk marks the chunk done
+            store.write_chunk(out, i, series_frame(sweep, g, res[3], engine.setup0.t_control), "timeseries")
+        store.write_chunk(out, i, frame(sweep, g, res))
         if progress is not None:
             progress.advance(len(g), time.perf_counter() - t0)
     if process_index != 0:
@@ -219,17 +245,34 @@ def run(sweep: Sweep, out: Path, *, process_index: int = 0, process_count: int =
     return res
 
 
+def _n_kept(sweep: Sweep) -> int:
+    cfg = sweep.base
+    return build.control_steps(cfg) // sweep.spec.timeseries.every
+
+
+def _chunk_done(sweep: Sweep, out: Path, i: int, g: np.ndarray) -> bool:
+    if store.read_chunk(out, i, g) is None:
+        return False
+    ts = sweep.spec.timeseries
+    return ts is None or store.read_chunk(out, i, np.repeat(g, _n_kept(sweep)), "timeseries") is not None
+
+
 def merge(sweep: Sweep, out: Path) -> pd.DataFrame | None:
     """Concatenate all chunks (if all present) into results.parquet + summary."""
     from cooptele.batch.summary import summarize
 
-    parts = []
+    parts, series = [], []
     for i, g in chunks(sweep, sweep.spec.chunk):
-        f = store.read_chunk(out, i, g)
-        if f is None:
+        if not _chunk_done(sweep, out, i, g):
             return None
-        parts.append(f)
+        parts.append(store.read_chunk(out, i, g))
+        if sweep.spec.timeseries is not None:
+            series.append(store.read_chunk(out, i, np.repeat(g, _n_kept(sweep)), "timeseries"))
     res = pd.concat(parts, ignore_index=True)
+    if series:
+        tmp = out / ".timeseries.parquet.tmp"
+        pd.concat(series, ignore_index=True).to_parquet(tmp, index=False)
+        tmp.replace(out / "timeseries.parquet")
     tmp = out / ".results.parquet.tmp"
     res.to_parquet(tmp, index=False)
     tmp.replace(out / "results.parquet")

@@ -13,6 +13,9 @@ grid:                          # cartesian product of these axes
 random:                        # drawn per sample, deterministically from (seed, sample index)
   contacts.offsets: {disc: 0.10}           # uniform in a disc of 10 % of the object size
   gains.epsilon: {uniform: [0.1, 2.0]}     # traced gains only: uniform / normal / lognormal
+timeseries:                    # optional: keep these StepLog fields every 10 control steps (0.1 s)
+  every: 10
+  fields: [p, pos_err, att_err]
 ```
 """
 
@@ -101,6 +104,21 @@ Distribution = Annotated[
 ]
 
 
+class TimeSeries(_Strict):
+    every: int = Field(10, gt=0, le=100_000, description="keep one control step in this many (10 ms each)")
+    fields: tuple[str, ...] = Field(("p", "pos_err", "att_err"), min_length=1)
+
+    @field_validator("fields")
+    @classmethod
+    def _known_fields(cls, fields):
+        from cooptele.sim.loop import SERIES_FIELDS
+
+        for f in fields:
+            if f not in SERIES_FIELDS:
+                raise ValueError(f"unknown field {f!r}; known: {', '.join(SERIES_FIELDS)}")
+        return fields
+
+
 class SweepSpec(_Strict):
     base: str = Field(description="scenario YAML, relative to the sweep file")
     overrides: dict[str, Any] = {}
@@ -112,6 +130,7 @@ class SweepSpec(_Strict):
     lanes: int = Field(64, gt=0, le=1_048_576, description="compiled vmap width: results are bitwise "
                        "identical for any chunk size and device count at a fixed lanes")
     name: str = "sweep"
+    timeseries: TimeSeries | None = Field(None, description="optional downsampled time series per sample")
 
     @field_validator("grid")
     @classmethod

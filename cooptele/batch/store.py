@@ -31,12 +31,13 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
-def chunk_path(out: Path, index: int) -> Path:
-    return out / "chunks" / f"chunk_{index:06d}.parquet"
+def chunk_path(out: Path, index: int, kind: str = "chunks") -> Path:
+    """kind: "chunks" (one row per sample) or "timeseries" (one row per sample and kept step)."""
+    return out / kind / f"chunk_{index:06d}.parquet"
 
 
-def write_chunk(out: Path, index: int, frame: pd.DataFrame) -> None:
-    path = chunk_path(out, index)
+def write_chunk(out: Path, index: int, frame: pd.DataFrame, kind: str = "chunks") -> None:
+    path = chunk_path(out, index, kind)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.{os.getpid()}")
     frame.to_parquet(tmp, index=False)
@@ -45,9 +46,9 @@ def write_chunk(out: Path, index: int, frame: pd.DataFrame) -> None:
     os.replace(tmp, path)
 
 
-def read_chunk(out: Path, index: int, expect: np.ndarray) -> pd.DataFrame | None:
-    """The chunk's rows if present and intact (sample indices == expect), else None."""
-    path = chunk_path(out, index)
+def read_chunk(out: Path, index: int, expect: np.ndarray, kind: str = "chunks") -> pd.DataFrame | None:
+    """The chunk's rows if present and intact (sample column == expect), else None."""
+    path = chunk_path(out, index, kind)
     if not path.is_file():
         return None
     try:

@@ -39,6 +39,12 @@ class Setup:
         return Sample(offsets=jnp.asarray(offsets, self.ref_p.dtype))
 
 
+def control_steps(cfg, duration: float | None = None) -> int:
+    """K: control steps of a flight of ``duration`` (default ``flight.duration``) s."""
+    t_c = cfg.rates.physics_dt * cfg.rates.control_every
+    return int(math.ceil((duration or cfg.flight.duration) / t_c))
+
+
 def setup(cfg, duration: float | None = None) -> Setup:
     """Build model, params and reference; jax x64 must already match cfg.precision."""
     dtype = jnp.float64 if cfg.precision == "float64" else jnp.float32
@@ -48,8 +54,7 @@ def setup(cfg, duration: float | None = None) -> Setup:
     assert ids == [f"tool{i}" for i in range(cfg.vehicles.count)], ids
     model = mjx.put_model(mj_model, device=jax.local_devices()[0], impl="jax")  # this host's device
     params = flight_params(cfg, dtype)
-    t_c = cfg.rates.physics_dt * cfg.rates.control_every
-    steps = int(math.ceil((duration or cfg.flight.duration) / t_c))
+    steps = control_steps(cfg, duration)
     ref = reference.from_config(cfg, steps)
     return Setup(cfg=cfg, mj_model=mj_model, model=model, params=params,
                  ref_p=jnp.asarray(ref.p, dtype), ref_v=jnp.asarray(ref.v, dtype), steps=steps)

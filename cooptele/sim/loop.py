@@ -11,6 +11,8 @@ see only ``params.nominal``.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 from mujoco import mjx
@@ -202,3 +204,31 @@ def fly(model: mjx.Model, params: FlightParams, sample: Sample, ref_p, ref_v, re
     m, grasp, carry = start(model, params, sample)
     carry, logs = advance(m, params, grasp, carry, jnp.arange(ref_p.shape[0]), ref_p, ref_v, record)
     return mx.finalize(carry.acc, params.dt * params.control_every), logs
+
+
+SERIES_FIELDS = tuple(f.name for f in dataclasses.fields(StepLog))  # what a sweep can keep over time
+
+
+def fly_downsampled(model: mjx.Model, params: FlightParams, sample: Sample, ref_p, ref_v, every: int,
+                    fields: tuple[str, ...]):
+    """``fly`` keeping only ``fields`` of the StepLog at every ``every``-th control step.
+
+    Returns (Metrics, {field: (K // every, ...)}), rows at control steps 0, every, 2 every, ...
+    Only one block of ``every`` steps is logged at a time (memory independent of the
+    flight length); the metrics equal those of ``fly``.
+    """
+    m, grasp, carry = start(model, params, sample)
+    K = ref_p.shape[0]
+    nb = K // every
+    ks = jnp.arange(K)
+    blocks = lambda a: a[: nb * every].reshape((nb, every) + a.shape[1:])  # noqa: E731
+
+    def block(c, xs):
+        c, log = advance(m, params, grasp, c, *xs)
+        return c, {f: getattr(log, f)[0] for f in fields}
+
+    carry, series = jax.lax.scan(block, carry, (blocks(ks), blocks(ref_p), blocks(ref_v)))
+    if nb * every < K:
+        carry, _ = advance(m, params, grasp, carry, ks[nb * every :], ref_p[nb * every :], ref_v[nb * every :],
+                           record=False)
+    return mx.finalize(carry.acc, params.dt * params.control_every), series
