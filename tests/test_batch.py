@@ -116,6 +116,10 @@ def _write(tmp_path, body: dict) -> Path:
         ({"grid": {"vehicles.count": [3, 4]}}, "grid: an axis changes a static size"),
         ({"timeseries": {"fields": ["pos_error"]}}, "timeseries.fields: unknown field 'pos_error'; known: t, p,"),
         ({"timeseries": {"every": 0}}, "timeseries.every: Input should be greater than 0"),
+        ({"time_limit": 5.0}, "time_limit: only for mode: mission"),
+        ({"mode": "mission", "timeseries": {"every": 5}}, "timeseries: not available in mode: mission"),
+        ({"mode": "teleop"}, "mode: Input should be 'reference' or 'mission'"),
+        ({"grid": {"gains.epsilon": [{"a": 1}]}}, "grid.gains.epsilon: a mapping value needs a config section"),
     ],
 )
 def test_bad_sweep_input_refused_with_one_clear_line(tmp_path, body, message):
@@ -178,7 +182,28 @@ def test_shipped_epsilon_grid_with_timeseries_equal_to_the_flight_log_downsample
     assert row["max_position_error_m"] == pytest.approx(float(m.max_position_error_m), rel=1e-9)
 
 
+def test_mission_sweep_flies_the_operator_population_with_feedback_on_and_off(tmp_path):
+    """mode: mission on the engine: per draw one subject and one set of offsets at every grid
+    point (feedback on / off); no force reaches the hand with feedback off; rows flag the outcome."""
+    sw = load_sweep(ROOT / "configs/sweeps/mission_feedback_ci.yaml")
+    res = run(sw, tmp_path / "m")
+    assert len(res) == 4 and sw.n_points == 2
+    for col in ("outcome", "completed", "collided", "t_f_s", "min_clearance_m", "flight.tracking_performance_m",
+                "flight.violation_fraction.cone", "collision_point_m_x", "operator.route", "operator.delay_s"):
+        assert col in res, col
+    on, off = res[res["point"] == 0].set_index("draw"), res[res["point"] == 1].set_index("draw")
+    for col in ("operator.route", "operator.delay_s", "offset0_t_m", "offset2_z_m"):
+        assert (on[col] == off[col]).all(), col  # common random numbers
+    assert (on["operator.delay_s"].nunique() == 2) and np.all(on["operator.delay_s"] > 0.1)
+    assert np.all(on["mean_feedback_force_N"] > 0.1) and np.all(off["mean_feedback_force_N"] < 1e-9)
+    assert set(res["outcome"]) == {"INCOMPLETE"} and res["failed"].all()  # 0.5 s: nobody is there yet
+    summ = pd.read_csv(tmp_path / "m" / "summary.csv")
+    assert {"completed_rate", "collided_rate", "timed_out_rate", "t_f_s.mean"} <= set(summ.columns)
+    assert list(summ["timed_out_rate"]) == [1.0, 1.0]
+
+
 def test_shipped_full_size_sweeps_validate():
+    assert load_sweep(ROOT / "configs/sweeps/mission_feedback.yaml").total == 2 * 1000
     for name, total in (("offsets_mc", 4096), ("epsilon", 6 * 256), ("kp_kd", 9 * 128)):
         assert load_sweep(ROOT / f"configs/sweeps/{name}.yaml").total == total
 

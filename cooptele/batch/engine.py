@@ -29,6 +29,9 @@ from cooptele.model.geometry import sample_offsets
 from cooptele.sim import build, loop
 
 
+_OPERATOR_STREAM = 1_000_003  # fold_in tag of the operator's keys (random axes use 0, 1, ...)
+
+
 def _stack(trees):
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
@@ -61,6 +64,13 @@ class Engine:
         self.ref_v = jnp.stack([s.ref_v for s in setups])
         self.offset_radius = jnp.asarray(
             [self._disc(c) * c.object.characteristic_size for c in self.sweep.configs], self.dtype)
+        if self.sweep.spec.mode == "mission":
+            from cooptele.sim import mission as ms
+
+            mps = [ms.mission_params(c, self.sweep.spec.time_limit, self.dtype) for c in self.sweep.configs]
+            self.mission = _stack(mps)
+            cast = lambda t: jax.tree.map(lambda x: jnp.asarray(x, self.dtype) if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else jnp.asarray(x), t)  # noqa: E731
+            self.population = _stack([cast(c.operator.to_params(mp.env)) for c, mp in zip(self.sweep.configs, mps)])
         self.mesh = Mesh(np.asarray(self.devices), ("batch",))
         self._fn = jax.jit(self._chunk)
 
@@ -98,9 +108,27 @@ class Engine:
             drawn[path] = x
         return params, loop.Sample(offsets=offsets), drawn
 
+    def _one_mission(self, model, params, sample, drawn, point, j):
+        """The teleoperated mission: subject and operator noise from (seed, j) alone."""
+        from cooptele.master import operator as op
+        from cooptele.sim import mission as ms
+
+        mp = jax.tree.map(lambda x: x[point], self.mission)
+        pop = jax.tree.map(lambda x: x[point], self.population)
+        k_op = jax.random.fold_in(jax.random.fold_in(jax.random.key(self.sweep.spec.seed), j), _OPERATOR_STREAM)
+        subject = op.sample_subject(pop, jax.random.key_data(jax.random.fold_in(k_op, 0)))
+        subject = jax.tree.map(lambda x: x.astype(self.dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, subject)
+        noise = jax.random.key_data(jax.random.fold_in(k_op, 1))
+        metrics, _ = ms.fly_mission(model, params, mp, sample, subject, noise, record=False)
+        drawn = {**drawn, "operator.route": subject.route, "operator.delay_s": subject.delay,
+                 "operator.cruise_speed_mps": subject.cruise_speed, "operator.k_arm_N_per_m": subject.k_arm}
+        return metrics, sample.offsets, drawn, {}
+
     def _one(self, model_part, point, j):
         model = jax.tree.map(lambda s, p, a: s if a is None else p, self.model_shared, model_part, self.model_axes)
         params, sample, drawn = self._inputs(point, j)
+        if self.sweep.spec.mode == "mission":
+            return self._one_mission(model, params, sample, drawn, point, j)
         ts = self.sweep.spec.timeseries
         if ts is None:
             metrics, _ = loop.fly(model, params, sample, self.ref_p[point], self.ref_v[point], record=False)
@@ -174,16 +202,37 @@ def frame(sweep: Sweep, g: np.ndarray, out) -> pd.DataFrame:
         cols[f"offset{i}_t_m"] = offsets[:, i, 0]
         cols[f"offset{i}_z_m"] = offsets[:, i, 1]
     for path, x in drawn.items():
-        cols[f"random.{path}"] = x
-    for name, v in metrics.__dict__.items():
-        v = np.asarray(v)
-        if v.ndim == 2:
-            for c, nm in enumerate(NAMES):
-                cols[f"{name}.{nm}"] = v[:, c]
+        if path == "operator.route":  # the subject's drawn route, by name (master/operator.py)
+            cols[path] = [("over", "left", "right")[int(r)] for r in np.asarray(x)]
         else:
-            cols[name] = v
-    cols["failed"] = np.asarray(metrics.diverged)
+            cols[path if path.startswith("operator.") else f"random.{path}"] = x
+    _metric_columns(cols, metrics, "")
+    if sweep.spec.mode == "mission":
+        from cooptele.sim.mission import Outcome
+
+        cols["outcome"] = [Outcome(int(o)).name for o in np.asarray(metrics.outcome)]
+        cols["failed"] = ~np.asarray(metrics.completed)  # collided, diverged or not there in time
+    else:
+        cols["failed"] = np.asarray(metrics.diverged)
     return pd.DataFrame(cols)
+
+
+def _metric_columns(cols: dict, metrics, prefix: str) -> None:
+    """Flatten a metrics pytree: nested dataclasses as ``prefix.``, (8,) margins by
+    constraint name, (3,) points as ``_x _y _z``."""
+    for name, v in metrics.__dict__.items():
+        if dataclasses.is_dataclass(v):
+            _metric_columns(cols, v, f"{prefix}{name}.")
+            continue
+        v = np.asarray(v)
+        if v.ndim == 2 and v.shape[1] == len(NAMES):
+            for c, nm in enumerate(NAMES):
+                cols[f"{prefix}{name}.{nm}"] = v[:, c]
+        elif v.ndim == 2 and v.shape[1] == 3:
+            for c, ax in enumerate("xyz"):
+                cols[f"{prefix}{name}_{ax}"] = v[:, c]
+        else:
+            cols[f"{prefix}{name}"] = v
 
 
 def chunks(sweep: Sweep, chunk: int):

@@ -10,6 +10,8 @@ seed: 0
 grid:                          # cartesian product of these axes
   gains.epsilon: [0.1, 1.0, 10.0]          # any config key: values replace it
   gains.kp: {scale: [0.5, 1.0, 2.0]}       # or scale a number / vector
+mode: reference                # or mission: the teleoperated mission, one surrogate operator per
+                               # sample from the scenario's population (time_limit: s)
 random:                        # drawn per sample, deterministically from (seed, sample index)
   contacts.offsets: {disc: 0.10}           # uniform in a disc of 10 % of the object size
   gains.epsilon: {uniform: [0.1, 2.0]}     # traced gains only: uniform / normal / lognormal
@@ -25,7 +27,7 @@ import hashlib
 import json
 import math
 from pathlib import Path
-from typing import Annotated, Any, Union
+from typing import Annotated, Any, Literal, Union
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, field_validator, model_validator
@@ -131,6 +133,21 @@ class SweepSpec(_Strict):
                        "identical for any chunk size and device count at a fixed lanes")
     name: str = "sweep"
     timeseries: TimeSeries | None = Field(None, description="optional downsampled time series per sample")
+    mode: Literal["reference", "mission"] = Field(
+        "reference", description="reference: the scripted object reference (sim/loop.py); mission: the "
+        "teleoperated mission of Sec. IV (sim/mission.py), one surrogate operator per sample drawn from "
+        "the scenario's operator population")
+    time_limit: float | None = Field(None, gt=0, le=3600, description="s, mission mode: time limit "
+                                     "(default flight.duration)")
+
+    @model_validator(mode="after")
+    def _mode_options(self):
+        if self.mode != "mission" and self.time_limit is not None:
+            raise ValueError("time_limit: only for mode: mission")
+        if self.mode == "mission" and self.timeseries is not None:
+            raise ValueError("timeseries: not available in mode: mission (use `cooptele mission` for one "
+                             "mission's time series)")
+        return self
 
     @field_validator("grid")
     @classmethod
@@ -170,7 +187,7 @@ class Sweep:
     @staticmethod
     def _statics(cfg):
         return (cfg.vehicles.count, cfg.allocation.solver, cfg.rates.physics_dt, cfg.rates.control_every,
-                cfg.object.shape, cfg.flight.duration, cfg.precision)
+                cfg.object.shape, cfg.flight.duration, cfg.precision, len(cfg.environment.boxes))
 
     def _grid_points(self) -> list[dict[str, Any]]:
         points = [{}]
@@ -195,6 +212,13 @@ class Sweep:
                     v = node * v["scale"]
                 else:
                     raise ConfigError(f"grid.{key}: scale needs a number or a list of numbers")
+            elif isinstance(v, dict):  # a mapping merges into the section it names
+                node = raw
+                for part in key.split("."):
+                    node = node.get(part) if isinstance(node, dict) else None
+                if not isinstance(node, dict):
+                    raise ConfigError(f"grid.{key}: a mapping value needs a config section at {key}")
+                v = _merged(node, v)
             over[key] = v
         try:
             return validate(raw, over)
@@ -218,6 +242,13 @@ class Sweep:
         body = {"spec": json.loads(self.spec.model_dump_json(exclude={"chunk"})),
                 "base": json.loads(self.base.model_dump_json())}
         return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _merged(base: dict, new: dict) -> dict:
+    out = dict(base)
+    for k, v in new.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def _known_path(raw: dict, keys: list[str]) -> str | None:

@@ -1,0 +1,15 @@
+# CI-sized variant of mission_feedback.yaml (0.5 s missions).
+name: mission_feedback_ci
+base: ../mission.yaml
+mode: mission
+time_limit: 0.5
+samples: 2
+seed: 0
+chunk: 4
+lanes: 2
+grid:
+  feedback:
+    - {centring: {enabled: true}, obstacle: {enabled: true}, tracking: {enabled: true}}
+    - {centring: {enabled: false}, obstacle: {enabled: false}, tracking: {enabled: false}}
+random:
+  contacts.offsets: {disc: 0.10}
