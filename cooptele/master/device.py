@@ -60,22 +60,13 @@ class DeviceParams:
 
 
 def omega3_params(**overrides) -> DeviceParams:
-    """Default :class:`DeviceParams` of a Force Dimension omega.3; keywords override fields."""
-    values = dict(
-        mass=0.2,
-        damping=0.5,
-        coulomb=0.05,
-        coulomb_vel=1e-3,
-        workspace_radius=0.080,
-        workspace_half_height=0.055,
-        wall_stiffness=14.5e3,
-        wall_damping=60.0,
-        wall_smoothing=5e-4,
-        force_limit=12.0,
-        velocity_scale=10.0,
-    )
-    values.update(overrides)
-    return DeviceParams(**{k: jnp.asarray(v, dtype=float) for k, v in values.items()})
+    """Default :class:`DeviceParams` of a Force Dimension omega.3; keywords override fields.
+
+    The numbers live once, in ``cooptele.config.master_schema.MasterConfig`` (with
+    their datasheet sources)."""
+    from cooptele.config.master_schema import MasterConfig
+
+    return MasterConfig().to_params().replace(**{k: jnp.asarray(v, dtype=float) for k, v in overrides.items()})
 
 
 @pytree_dataclass

@@ -74,23 +74,12 @@ class FeedbackParams:
 
 
 def default_feedback_params(**overrides) -> FeedbackParams:
-    """Default :class:`FeedbackParams` (all terms on); keywords override fields."""
-    values = dict(
-        w_centring=1.0,
-        w_obstacle=1.0,
-        w_tracking=1.0,
-        k_h=[60.0, 60.0, 60.0],
-        b_h=[2.0, 2.0, 2.0],
-        x_max=0.04,
-        k_o=0.1,
-        f_o_max=4.0,
-        a_max=1.0,
-        k_1=[6.0, 6.0, 6.0],
-        k_2=[1.0, 1.0, 1.0],
-        tracking_sign=-1.0,
-    )
-    values.update(overrides)
-    return FeedbackParams(**{k: jnp.asarray(v, dtype=float) for k, v in values.items()})
+    """Default :class:`FeedbackParams` (all terms on); keywords override fields.
+
+    The numbers live once, in ``cooptele.config.master_schema.FeedbackConfig``."""
+    from cooptele.config.master_schema import FeedbackConfig
+
+    return FeedbackConfig().to_params().replace(**{k: jnp.asarray(v, dtype=float) for k, v in overrides.items()})
 
 
 @pytree_dataclass

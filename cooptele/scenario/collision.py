@@ -52,19 +52,13 @@ class Environment:
 
 
 def paper_environment(**overrides) -> Environment:
-    """Sec. IV scenario: box 3x6x3 m at (-2,0,0), ground z=-1, start 0, target (-7,0,0)."""
-    values = dict(
-        ground_z=-1.0,
-        box_center=[[-2.0, 0.0, 0.0]],
-        box_half=[[1.5, 3.0, 1.5]],
-        target=[-7.0, 0.0, 0.0],
-        start=[0.0, 0.0, 0.0],
-        completion_radius=0.12,
-        camera=[1.0, -9.0, 2.0],
-        temperature=0.05,
-    )
-    values.update(overrides)
-    return Environment(**{k: jnp.asarray(v, dtype=float) for k, v in values.items()})
+    """Sec. IV scenario: box 3x6x3 m at (-2,0,0), ground z=-1, start 0, target (-7,0,0).
+
+    The numbers live once, in ``cooptele.config.master_schema.EnvironmentConfig``;
+    keywords override fields."""
+    from cooptele.config.master_schema import EnvironmentConfig
+
+    return EnvironmentConfig().to_params().replace(**{k: jnp.asarray(v, dtype=float) for k, v in overrides.items()})
 
 
 @pytree_dataclass
