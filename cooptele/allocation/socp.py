@@ -751,13 +751,14 @@ def _capacity(L, settings):
     return max(1, int(np.ceil(settings.compact_fraction * L)))
 
 
-def _on_lanes(fn, tree, need, capacity):
-    """tree with fn applied to the lanes where ``need`` (L,) holds, ``capacity`` lanes at a time.
+def _on_lanes(fn, const, state, need, capacity):
+    """``state`` with fn applied to the lanes where ``need`` (L,) holds, ``capacity`` lanes at a time.
 
-    fn(sub, active) -> sub maps a lane-last tree of ``capacity`` lanes to one of the
-    same structure; active (capacity,) marks the slots holding a needed lane (the
-    others hold copies of some lane and are discarded). Rounds run in a while_loop,
-    as many as the needed lanes fill: none when no lane needs it."""
+    fn(const_sub, state_sub, active) -> state_sub maps lane-last trees of
+    ``capacity`` lanes (``const`` is read only, ``state`` is updated); active
+    (capacity,) marks the slots holding a needed lane (the others hold copies of
+    some lane and are discarded). Rounds run in a while_loop, as many as the
+    needed lanes fill: none when no lane needs it."""
     L = need.shape[0]
     n = jnp.sum(need.astype(jnp.int32))
     order = jnp.argsort(~need, stable=True).astype(jnp.int32)  # needed lanes first, in lane order
@@ -765,16 +766,16 @@ def _on_lanes(fn, tree, need, capacity):
     order = jnp.concatenate([order, jnp.full(rounds_max * capacity - L, L, jnp.int32)])
     slot = jnp.arange(capacity, dtype=jnp.int32)
 
-    def one_round(r, t):
+    def one_round(r, st):
         idx = lax.dynamic_slice(order, (r * capacity,), (capacity,))
         active = r * capacity + slot < n
         src = jnp.minimum(idx, L - 1)
-        sub = jax.tree.map(lambda a: jnp.take(a, src, axis=-1), t)
-        new = fn(sub, active)
+        take = lambda t: jax.tree.map(lambda a: jnp.take(a, src, axis=-1), t)  # noqa: E731
+        new = fn(take(const), take(st), active)
         dst = jnp.where(active, idx, L)  # inactive slots are dropped
-        return jax.tree.map(lambda a, b: a.at[..., dst].set(b, mode="drop"), t, new)
+        return jax.tree.map(lambda a, b: a.at[..., dst].set(b, mode="drop"), st, new)
 
-    return lax.fori_loop(0, (n + capacity - 1) // capacity, one_round, tree)
+    return lax.fori_loop(0, (n + capacity - 1) // capacity, one_round, state)
 
 
 def _start(a, s, z):
@@ -882,13 +883,12 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0):
     core, it = _map_chunks(head, (prog, elim, x0), chunk) if chunk else head((prog, elim, x0))
     if k0 < settings.iterations:
 
-        def finish(sub, active):
-            c, i = sub
+        def finish(c, i, active):
             i, _ = _run(c, i.replace(done=i.done | ~active), lay, degree, settings, settings.iterations - k0,
                         refine=settings.refine, early_exit=True)
-            return c, i
+            return i
 
-        _, it = _on_lanes(finish, (core, it), ~it.done, cap)
+        it = _on_lanes(finish, core, it, ~it.done, cap)
     rx, rz, gap, _ = _residuals(core, it)
     return _Solution(
         x=elim.x_p + _mv(elim.N, it.a),
@@ -950,11 +950,10 @@ def _forward(prog, elim, x0, dims, settings, chunk=None, buffer=None):
         return sol
     if cap:
 
-        def elastic(sub, active):
-            p, e, s1 = sub
-            return p, e, _phase2(p, e, s1, lay, deg, settings, active)
+        def elastic(pe, s1, active):
+            return _phase2(pe[0], pe[1], s1, lay, deg, settings, active)
 
-        return _on_lanes(elastic, (prog, elim, sol), sol.status != Status.CONVERGED, cap)[2]
+        return _on_lanes(elastic, (prog, elim), sol, sol.status != Status.CONVERGED, cap)
     return lax.cond(
         jnp.all(sol.status == Status.CONVERGED),
         lambda s: s,
