@@ -177,13 +177,17 @@ def sweep(
     table = Table(title=f"{sw.spec.name}: {sw.total} samples in {time.perf_counter() - t0:.1f} s")
     show = ["point"] + [c for c in summ.columns if c.startswith("grid.")] + [
         "failure_rate", "max_position_error_m.mean", "max_position_error_m.q95", "tracking_performance_m.mean",
-        "max_attitude_error_deg.mean"]
+        "max_attitude_error_deg.mean",  # mode: reference
+        "completed_rate", "collided_rate", "t_f_s.mean", "flight.tracking_performance_m.mean"]  # mode: mission
+    show = [c for c in show if c in summ.columns]
     for c in show:
         table.add_column(c, justify="right")
     for _, row in summ.iterrows():
         table.add_row(*[f"{row[c]:.4g}" if isinstance(row[c], float) else str(row[c]) for c in show])
     Console().print(table)
-    Console().print(f"wrote {out}/results.parquet, summary.csv, summary.json, versions.json", highlight=False)
+    extra = ", timeseries.parquet" if sw.spec.timeseries is not None else ""
+    Console().print(f"wrote {out}/results.parquet{extra}, summary.csv, summary.json, versions.json, memory.json",
+                    highlight=False)
 
 
 from cooptele import mission_cli  # noqa: E402

@@ -200,6 +200,22 @@ def test_mission_sweep_flies_the_operator_population_with_feedback_on_and_off(tm
     summ = pd.read_csv(tmp_path / "m" / "summary.csv")
     assert {"completed_rate", "collided_rate", "timed_out_rate", "t_f_s.mean"} <= set(summ.columns)
     assert list(summ["timed_out_rate"]) == [1.0, 1.0]
+    import json
+
+    mem = json.loads((tmp_path / "m" / "memory.json").read_text())
+    assert mem["xla_bytes_per_device_call"] > 0 and mem["lanes"] == 2
+
+
+def test_lanes_too_wide_for_the_device_refused_before_compute(tmp_path, monkeypatch):
+    """The compiled lanes-wide program's working set (XLA memory analysis) against the device."""
+    from cooptele.batch import engine
+
+    monkeypatch.setattr(engine, "device_memory", lambda device: 10**4)  # a 10 kB device (the CI flight needs ~0.1 MB)
+    with pytest.raises(ConfigError) as e:
+        run(load_sweep(CI_SWEEP), tmp_path / "small")
+    msg = str(e.value)
+    assert msg.startswith("lanes: 2 samples per vmap need") and "use lanes <= " in msg and "\n" not in msg
+    assert not list((tmp_path / "small").glob("chunks/chunk_*.parquet"))  # nothing computed, nothing written
 
 
 def test_shipped_full_size_sweeps_validate():

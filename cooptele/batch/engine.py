@@ -73,6 +73,8 @@ class Engine:
             self.population = _stack([cast(c.operator.to_params(mp.env)) for c, mp in zip(self.sweep.configs, mps)])
         self.mesh = Mesh(np.asarray(self.devices), ("batch",))
         self._fn = jax.jit(self._chunk)
+        self._compiled = {}  # padded chunk length -> compiled call (memory checked once per shape)
+        self.memory = {}
 
     def _disc(self, cfg):
         d = self.sweep.spec.random.get("contacts.offsets")
@@ -168,8 +170,32 @@ class Engine:
         shard = NamedSharding(self.mesh, PartitionSpec("batch"))
         point = jax.device_put(jnp.asarray(gp // s, jnp.int32), shard)
         j = jax.device_put(jnp.asarray(gp % s, jnp.int32), shard)
-        out = jax.device_get(self._fn(point, j))
+        fn = self._compiled.get(len(gp))
+        if fn is None:
+            fn = self._compiled[len(gp)] = self._fn.lower(point, j).compile()
+            self._check_memory(fn)
+        out = jax.device_get(fn(point, j))
         return jax.tree.map(lambda x: np.asarray(x)[: len(g)], out)
+
+    def _check_memory(self, compiled):
+        """Refuse (one line, before any compute) a ``lanes`` whose working set does not fit a
+        device. lax.map runs one ``lanes``-wide vmap at a time, so ``lanes``, not the chunk,
+        sets the memory; the chunk only adds its inputs and per-sample results."""
+        from cooptele.config.load import ConfigError
+
+        mem = compiled.memory_analysis()
+        if mem is None:
+            return
+        need = int(mem.temp_size_in_bytes + mem.argument_size_in_bytes + mem.output_size_in_bytes)
+        limit = device_memory(self.devices[0])
+        self.memory = {"xla_bytes_per_device_call": need, "device_bytes": limit,
+                       "lanes": self.sweep.spec.lanes}
+        if limit and need > 0.9 * limit:
+            lanes = self.sweep.spec.lanes
+            fit = max(1, int(lanes * 0.9 * limit / need))
+            raise ConfigError(f"lanes: {lanes} samples per vmap need {need / 2**30:.1f} GiB on "
+                              f"{self.devices[0].device_kind}, more than 90 % of its {limit / 2**30:.1f} GiB; "
+                              f"use lanes <= {fit}")
 
 
 def series_frame(sweep: Sweep, g: np.ndarray, series: dict, t_control: float) -> pd.DataFrame:
@@ -188,6 +214,21 @@ def series_frame(sweep: Sweep, g: np.ndarray, series: dict, t_control: float) ->
         for c, idx in enumerate(np.ndindex(*v.shape[2:])):
             cols[f"{name}[{','.join(map(str, idx))}]"] = flat[:, c]
     return pd.DataFrame(cols)
+
+
+def device_memory(device) -> int | None:
+    """Bytes a device can hold: the allocator's limit (GPU), else the host's RAM (CPU)."""
+    try:
+        stats = device.memory_stats() or {}
+    except Exception:  # noqa: BLE001 - backends without memory stats
+        stats = {}
+    if stats.get("bytes_limit"):
+        return int(stats["bytes_limit"])
+    if device.platform == "cpu":
+        import os
+
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    return None
 
 
 def frame(sweep: Sweep, g: np.ndarray, out) -> pd.DataFrame:
@@ -283,6 +324,8 @@ def run(sweep: Sweep, out: Path, *, process_index: int = 0, process_count: int =
         store.write_chunk(out, i, frame(sweep, g, res))
         if progress is not None:
             progress.advance(len(g), time.perf_counter() - t0)
+    if engine is not None and engine.memory:
+        store.atomic_write_text(out / "memory.json", json.dumps(engine.memory, indent=2))
     if process_index != 0:
         return None
     res = merge(sweep, out)
