@@ -226,7 +226,7 @@ def main(argv=None):
             "iterations": settings.iterations,
             "elastic_iterations": settings.elastic_iterations,
             "chunk": chunk,
-            "buffer": args.buffer,
+            "buffer": args.buffer or (4 * chunk if chunk else None),  # solve_batch's default
             "compact_after": settings.compact_after,
             "criterion": "relative: dual, primal residual and gap <= tol (see socp._converged)",
         },

@@ -47,7 +47,8 @@ Performance notes: inside the solver every array has a trailing lane axis
 (``solve_batch`` moves the batch there) and all reductions run over the major
 axis or are unrolled, which XLA:CPU vectorises; SOC slack rows are stored
 component-major per cone dimension. ``solve_batch(chunk=...)`` bounds the
-working set (CPU cache) and confines the elastic phase to chunks that need it.
+working set of the first iterations (CPU cache); stragglers and the elastic
+phase run on gathered buffers (see above).
 """
 
 from __future__ import annotations
