@@ -99,6 +99,35 @@ def test_max_step_matches_bisection():
         assert inside(t * (1 - 1e-9)) and not inside(t * (1 + 1e-6))
 
 
+def test_unrolled_and_compact_linear_algebra_agree():
+    """The 9-unknown linear algebra is unrolled on wide lanes and compact on few
+    (socp._unrolled); both paths give the same Cholesky solve, Gram matrix,
+    G^T y and NT-scaled columns (against numpy for the solve)."""
+    k, lanes = socp._UNROLL_WIDE, socp._WIDE_LANES
+    assert socp._unrolled(k, lanes) and not socp._unrolled(k, 1)
+    lay = socp._layout_internal(DIMS)
+    rows = socp._internal_dims(DIMS).rows
+    rng = np.random.default_rng(3)
+    Gc = jnp.asarray(rng.normal(size=(k, rows, lanes)))
+    y = jnp.asarray(rng.normal(size=(rows, lanes)))
+    H = socp._cgram(Gc) + jnp.eye(k)[:, :, None]
+    r = jnp.asarray(rng.normal(size=(k, lanes)))
+    e = socp._identity(lay, jnp.float64)
+    s = jnp.asarray(rng.normal(size=(rows, lanes)))
+    z = jnp.asarray(rng.normal(size=(rows, lanes)))
+    s = s + (1e-2 - jnp.min(socp._min_eig(s, lay), axis=0)) * e
+    z = z + (1e-2 - jnp.min(socp._min_eig(z, lay), axis=0)) * e
+    wide = (socp._spd_solve(H, r), socp._cgram(Gc), socp._cmtv(Gc, y),
+            socp._apply(socp._nt_scaling(s, z, lay), Gc, lay, True))
+    for j in range(lanes):
+        sl = lambda a: a[..., j : j + 1]  # noqa: E731
+        one = (socp._spd_solve(sl(H), sl(r)), socp._cgram(sl(Gc)), socp._cmtv(sl(Gc), sl(y)),
+               socp._apply(socp._nt_scaling(sl(s), sl(z), lay), sl(Gc), lay, True))
+        for w, o in zip(wide, one):
+            np.testing.assert_allclose(np.asarray(w[..., j]), np.asarray(o[..., 0]), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(np.asarray(wide[0][:, j]), np.linalg.solve(np.asarray(H[:, :, j]), np.asarray(r[:, j])), rtol=1e-9)
+
+
 def _positions(prog):
     """Vehicle positions r_i from the skew blocks S(r_i) of the wrench map."""
     S = jnp.stack([prog.A[3:, 3 * i : 3 * i + 3] for i in range(3)])

@@ -207,7 +207,20 @@ class SolverInfo:
 # `solve_batch` moves the batch axis last (and optionally chunks it).
 
 
-_UNROLL = 4  # up to this size, loops over columns / matrix entries are unrolled (fastest); beyond, compact ops
+# Loops over columns / matrix entries of size k are unrolled (XLA fuses the per-lane scalar
+# arithmetic into few loops) when k <= _UNROLL, or k <= _UNROLL_WIDE and the arrays carry at
+# least _WIDE_LANES lanes; beyond, compact (k, k, L) array ops. The wide rule covers the
+# elastic phase of three vehicles (3 + 6 unknowns) in its gathered buffers: unrolled, a
+# 9-unknown iteration is 1.7x faster on the CPU (23 -> 14 us per lane, 111 rows) and complete
+# solves at batch 8192 9-18 % faster; on one lane (solve() outside vmap, tiny batches) the
+# unrolled program is slower (860 vs 555 us per solve), so it is not used there.
+_UNROLL = 4
+_UNROLL_WIDE = 9
+_WIDE_LANES = 16
+
+
+def _unrolled(k, lanes):
+    return k <= _UNROLL or (k <= _UNROLL_WIDE and lanes >= _WIDE_LANES)
 
 
 @functools.lru_cache(maxsize=None)
@@ -357,7 +370,7 @@ def _apply(scal: Scaling, u, lay, inverse: bool):
     """W u or W^{-1} u for u (M, L); a column-major matrix (c, M, L) column by column."""
     if u.ndim == 3:
         c, M, L = u.shape
-        if c <= _UNROLL:
+        if _unrolled(c, L):
             return jnp.stack([_apply(scal, col, lay, inverse) for col in u])
         # Many columns (elastic phase): fold them into the lane axis (less to compile).
         tile = lambda a: jnp.tile(a, (1,) * (a.ndim - 1) + (c,))  # noqa: E731
@@ -403,10 +416,10 @@ def _max_step(lam, d, lay):
 def _chol(H):
     """Lower Cholesky factor of SPD H (k, k, L) as nested lists of (L,), plus inverse pivots.
 
-    Beyond _UNROLL, a column-oriented (right-looking) factor with (k, k, L) array ops."""
+    Not unrolled (see _unrolled): a column-oriented (right-looking) factor with (k, k, L) array ops."""
     k = H.shape[0]
     eps, tiny = jnp.finfo(H.dtype).eps, jnp.finfo(H.dtype).tiny
-    if k > _UNROLL:
+    if not _unrolled(k, H.shape[-1]):
         A, cols, inv = H, [], []
         rows = np.arange(k)[:, None]
         for j in range(k):
@@ -497,7 +510,7 @@ def _cmv(Gc, a):
 
 def _cmtv(Gc, y):
     """Column-major (c, r, L) matrix, transposed, times (r, L) -> (c, L)."""
-    if Gc.shape[0] > _UNROLL:
+    if not _unrolled(Gc.shape[0], Gc.shape[-1]):
         return jnp.sum(Gc * y[None], axis=1)
     return jnp.stack([jnp.sum(col * y, axis=0) for col in Gc])
 
@@ -505,7 +518,7 @@ def _cmtv(Gc, y):
 def _cgram(Gc):
     """G^T G of a column-major (c, r, L) matrix -> (c, c, L)."""
     c = Gc.shape[0]
-    if c > _UNROLL:
+    if not _unrolled(c, Gc.shape[-1]):
         return jnp.einsum("irl,jrl->ijl", Gc, Gc)
     H = [[None] * c for _ in range(c)]
     for i in range(c):
