@@ -212,8 +212,9 @@ class SolverInfo:
 # least _WIDE_LANES lanes; beyond, compact (k, k, L) array ops. The wide rule covers the
 # elastic phase of three vehicles (3 + 6 unknowns) in its gathered buffers: unrolled, a
 # 9-unknown iteration is 1.7x faster on the CPU (23 -> 14 us per lane, 111 rows) and complete
-# solves at batch 8192 4-18 % faster (A/B runs in one process); on one lane (solve() outside vmap, tiny batches) the
-# unrolled program is slower (860 vs 555 us per solve), so it is not used there.
+# solves at batch 8192 4-18 % faster (A/B runs in one process); on one lane (solve() outside
+# vmap, tiny batches) the unrolled program is slower (860 vs 555 us per solve), so it is not
+# used there.
 _UNROLL = 4
 _UNROLL_WIDE = 9
 _WIDE_LANES = 16
