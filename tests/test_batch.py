@@ -5,7 +5,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -74,19 +73,34 @@ def test_forced_device_counts_give_the_same_results(reference, tmp_path):
         pd.testing.assert_frame_equal(got[k][ints], reference[ints], check_exact=True)
 
 
+# The sweep CLI in a child process that SIGKILLs itself the moment its second results
+# chunk is on disk: a real kill, mid-run, at a point that does not depend on how fast
+# the machine is (polling for a chunk from outside raced a fast CI runner to the end).
+_KILLED_AFTER_TWO_CHUNKS = """
+import os, signal, sys
+from cooptele.batch import store
+from cooptele.cli import app
+_write, _n = store.write_chunk, [0]
+def write_chunk(out, index, frame, kind="chunks"):
+    _write(out, index, frame, kind)
+    if kind == "chunks":
+        _n[0] += 1
+        if _n[0] == 2:
+            os.kill(os.getpid(), signal.SIGKILL)
+store.write_chunk = write_chunk
+sys.exit(app(sys.argv[1:]))
+"""
+
+
 def test_resume_after_kill_equals_uninterrupted_run(reference, tmp_path):
     out = tmp_path / "killed"
-    p = _cli(["sweep", str(CI_SWEEP), "--out", str(out), "--chunk", "2"], start_new_session=True)
-    deadline = time.time() + 300
-    while not chunk_path(out, 0).exists():
-        assert p.poll() is None, p.communicate()[1]
-        assert time.time() < deadline
-        time.sleep(0.2)
-    os.killpg(p.pid, signal.SIGKILL)  # a real kill, mid-run
-    p.wait()
+    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS="--xla_force_host_platform_device_count=1")
+    p = subprocess.run([sys.executable, "-c", _KILLED_AFTER_TWO_CHUNKS, "sweep", str(CI_SWEEP), "--out", str(out),
+                        "--chunk", "2"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == -signal.SIGKILL, p.stderr
     assert not (out / "results.parquet").exists()
     done = sorted((out / "chunks").glob("chunk_*.parquet"))
-    assert 1 <= len(done) < 4
+    assert [d.name for d in done] == [chunk_path(out, i).name for i in (0, 1)]
     # a corrupt chunk left behind is detected and redone
     chunk_path(out, 3).write_bytes(b"not parquet")
     p = _cli(["sweep", str(CI_SWEEP), "--out", str(out), "--chunk", "2"])
