@@ -203,6 +203,88 @@ def test_vmap_solve_equals_solve_batch():
     np.testing.assert_allclose(np.asarray(xb), np.asarray(xv), atol=1e-6)
 
 
+def test_chunked_batch_major_path_equals_lane_last_path():
+    """solve_batch(chunk=...) keeps the program batch-major and moves each chunk to the
+    lane axis inside the chunk loop (the CPU path): the same solutions, statuses and
+    SolverInfo as the lane-last path, on feasible, planted-active and infeasible lanes,
+    with padding (37 lanes, chunk 8), a warm start and a given elimination."""
+    progs, _, _ = problems()
+    n = progs.q.shape[0]
+    idx = np.r_[0:13, N_RANDOM:N_RANDOM + 12, n - 12:n]  # random, planted-active, infeasible
+    p = jax.tree.map(lambda a: a[idx], progs)
+    lane_last = jax.jit(lambda p, x0: socp.solve_batch(p, DIMS, x0=x0, settings=S64))
+    chunked = jax.jit(lambda p, x0: socp.solve_batch(p, DIMS, x0=x0, settings=S64, chunk=8, buffer=8))
+    for x0 in (None, solve64()(p)[0] * 1.01):
+        xa, ia = lane_last(p, x0)
+        xb, ib = chunked(p, x0)
+        status = np.asarray(ia.status)
+        np.testing.assert_array_equal(status, np.asarray(ib.status))
+        assert set(status) >= {socp.Status.CONVERGED, socp.Status.INFEASIBLE}
+        conv = status == socp.Status.CONVERGED
+        # converged lanes to rounding; elastic (infeasible) lanes, whose least-squares point
+        # is met to a lower accuracy (penalty 1e6), to 1e-6 relative
+        np.testing.assert_allclose(np.asarray(xb)[conv], np.asarray(xa)[conv], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(xb)[~conv], np.asarray(xa)[~conv], rtol=1e-6, atol=1e-6)
+        for f in ("primal_res", "dual_res", "gap", "wrench_residual", "cone_violation", "z"):
+            a, b = np.asarray(getattr(ia, f))[conv], np.asarray(getattr(ib, f))[conv]
+            np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-9, err_msg=f)
+        np.testing.assert_allclose(np.asarray(ib.wrench_residual), np.asarray(ia.wrench_residual), rtol=1e-6, atol=1e-9)
+    el = socp.eliminate  # a given (here Householder) elimination goes through the chunk loop too
+    elim = jax.vmap(lambda pr: el(pr.A, pr.b))(p)
+    xg, ig = jax.jit(lambda p, e: socp.solve_batch(p, DIMS, elim=e, settings=S64, chunk=8))(p, elim)
+    np.testing.assert_array_equal(np.asarray(ig.status), status)
+    np.testing.assert_allclose(np.asarray(xg), np.asarray(lane_last(p, None)[0]), atol=1e-7)
+
+
+def test_chunked_gradient_equals_lane_last_gradient():
+    progs, _, _ = problems()
+    p = jax.tree.map(lambda a: a[:12], progs)
+    c = jax.random.normal(jax.random.PRNGKey(3), p.q.shape)
+    g = {}
+    for chunk in (None, 8):
+        loss = lambda pb, chunk=chunk: jnp.sum(c * socp.solve_batch(pb, DIMS, settings=S64, chunk=chunk)[0])  # noqa: E731
+        g[chunk] = jax.jit(jax.grad(loss))(p)
+    # lanes that converged (the infeasible ones' least-squares gradients are ill-conditioned
+    # and differ at the percent level between any two batchings, vmap included)
+    conv = np.asarray(solve64()(p)[1].status) == socp.Status.CONVERGED
+    assert conv.sum() >= 8
+    for a, b in zip(jax.tree.leaves(g[None]), jax.tree.leaves(g[8])):
+        assert np.all(np.isfinite(np.asarray(b)))
+        a, b = np.asarray(a)[conv], np.asarray(b)[conv]
+        np.testing.assert_allclose(b, a, rtol=_GRAD_RTOL, atol=1e-6 * np.max(np.abs(a)))
+
+
+def test_polyhedral_qp_matches_clarabel_both_code_paths():
+    """Linear cones only (the polyhedral problems of the benchmark): the generic cone code
+    and the stacked-reduction path (fused_linear) agree with each other and with Clarabel."""
+    progs, _, _ = problems()
+    n = 200
+    sub = jax.tree.map(lambda a: a[:n], progs)
+    poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, DIMS)[0])(sub)
+    pdims = rp.polyhedral_outer(lane(sub, 0), DIMS)[1]
+    assert pdims.soc == () and pdims.n_lin == 111
+    st = socp.F64.replace(tol=1e-9, iterations=30)
+    out = {fl: jax.jit(lambda p, fl=fl: socp.solve_batch(p, pdims, settings=st.replace(fused_linear=fl), chunk=8))(poly)
+           for fl in (False, True)}
+    (x0, i0), (x1, i1) = out[False], out[True]
+    np.testing.assert_array_equal(np.asarray(i0.status), np.asarray(i1.status))
+    conv = np.asarray(i0.status) == socp.Status.CONVERGED
+    obj = lambda x: jax.vmap(objective)(poly, x)  # noqa: E731
+    np.testing.assert_allclose(np.asarray(obj(x1))[conv], np.asarray(obj(x0))[conv], rtol=1e-8, atol=1e-8)
+    n_cmp = 0
+    for i in range(n):
+        xr, stc = clarabel_solve(lane(poly, i), pdims)
+        if stc != "Solved":
+            continue
+        assert int(i1.status[i]) == socp.Status.CONVERGED, i
+        pi = lane(poly, i)
+        fr = objective(pi, xr)
+        assert abs(objective(pi, np.asarray(x1[i])) - fr) <= _OBJ_RTOL * max(1.0, abs(fr)), i
+        assert float(i1.cone_violation[i]) <= _VIOL_F64
+        n_cmp += 1
+    assert n_cmp >= 150
+
+
 def test_float32():
     progs, refs, _ = problems()
     n = 512

@@ -152,6 +152,9 @@ class SolverSettings:
         stopping as soon as all its lanes converged. Per lane the arithmetic is
         that of the plain fixed-count loop; only the work on converged lanes is
         saved. compact_fraction = 0 turns it off.
+      fused_linear: with linear cones only (a QP), iterate with the stacked row
+        reductions of ``_run_lin`` (same method and tests, about 6 reductions per
+        iteration instead of about 25); False: the generic cone code.
     """
 
     iterations: int = static_field(default=20)
@@ -168,6 +171,7 @@ class SolverSettings:
     step_fraction: float = static_field(default=0.99)
     compact_after: int = static_field(default=8)
     compact_fraction: float = static_field(default=0.125)
+    fused_linear: bool = static_field(default=True)
 
 
 F64 = SolverSettings()
@@ -726,12 +730,122 @@ def _ipm_step(core, it, lay, degree, settings, kappa=None, refine=False):
     )
 
 
+# ---------------------------------------------------------------------------
+# Linear cones only (K = R+^M: a QP after elimination): the same Mehrotra
+# predictor-corrector with every reduction over the M rows STACKED into one
+# reduce per pass. XLA:CPU fuses no producer into a reduction (each costs two or
+# three kernels of its own) and a GPU launches each; so one iteration does six
+# reductions instead of about twenty-five. For R+ the Nesterov-Todd direction is
+# the plain primal-dual one (W = diag(sqrt(s / z))), here in unscaled form with
+# D = diag(z / s): H = P + G^T D G, rhs = -r_x - G^T (D r_z + r_c / s),
+# ds = -(r_z + G da), dz = -D ds + r_c / s.
+
+
+def _lin_sums(core, a, s, z):
+    """Residuals, H, convergence terms and G^T(...) of one pass over the rows."""
+    Gc, k = core.G, core.G.shape[0]
+    Ga = functools.reduce(jnp.add, [Gc[j] * a[j] for j in range(k)])
+    rz = Ga + s - core.h
+    isv = 1.0 / s
+    d = z * isv
+    t_aff = d * rz - z  # D r_z + r_c / s with the affine r_c = -s o z
+    pairs = [(i, j) for i in range(k) for j in range(i + 1)]
+    terms = ([Gc[j] * z for j in range(k)] + [Gc[i] * Gc[j] * d for i, j in pairs] + [s * z]
+             + [Gc[j] * t_aff for j in range(k)] + [Gc[j] * isv for j in range(k)])
+    S = jnp.sum(jnp.stack(terms, axis=1), axis=0)  # rows major: XLA:CPU vectorises a major-axis reduce
+    big = jnp.max(jnp.abs(jnp.stack([rz, Ga, s], axis=1)), axis=0)
+    Gz, Hl, gap, Gt, Gis = S[:k], S[k : k + len(pairs)], S[k + len(pairs)], S[-2 * k : -k], S[-k:]
+    H = [[None] * k for _ in range(k)]
+    for n, (i, j) in enumerate(pairs):
+        H[i][j] = H[j][i] = core.P[i, j] + Hl[n]
+    Pa = _mv(core.P, a)
+    rx = Pa + core.q + Gz
+    return dict(Ga=Ga, rz=rz, isv=isv, d=d, H=jnp.stack([jnp.stack(r) for r in H]), gap=gap, Gt=Gt, Gis=Gis,
+                rx=rx, Pa=Pa, Gz=Gz, amax_rz=big[0], amax_Ga=big[1], amax_s=big[2])
+
+
+def _lin_converged(core, a, st, tol, amax_h, loose=False, dual_tol=None):
+    """_converged from the stacked sums (same tests, same terms)."""
+    pobj = jnp.sum(a * (0.5 * st["Pa"] + core.q), axis=0) + (core.c0 if loose else 0.0)
+    big_d = jnp.maximum(jnp.maximum(_amax(st["Pa"]), _amax(core.q)), _amax(st["Gz"]))
+    big_p = jnp.maximum(jnp.maximum(st["amax_Ga"], st["amax_s"]), amax_h)
+    dtol = tol if dual_tol is None else max(tol, dual_tol)
+    return ((_amax(st["rx"]) <= dtol * (1.0 + big_d)) & (st["amax_rz"] <= tol * (1.0 + big_p))
+            & (st["gap"] <= tol * (1.0 + jnp.abs(pobj))))
+
+
+def _lin_step(core, a, s, z, st, degree, settings, refine):
+    """One predictor-corrector step from the sums of _lin_sums; returns (a, s, z)."""
+    Gc, k = core.G, core.G.shape[0]
+    rz, isv, d = st["rz"], st["isv"], st["d"]
+    izv = 1.0 / z
+    fac = _chol(st["H"])
+    mu = st["gap"] / degree
+    rhs_aff = -st["rx"] - st["Gt"]
+
+    def solve(rhs):
+        da = _chol_solve(fac, rhs)
+        if refine:  # one step of iterative refinement: r = rhs - H da (one more reduce)
+            Gda = functools.reduce(jnp.add, [Gc[j] * da[j] for j in range(k)])
+            u = d * Gda
+            r = rhs - _mv(core.P, da) - jnp.sum(jnp.stack([Gc[j] * u for j in range(k)], axis=1), axis=0)
+            da = da + _chol_solve(fac, r)
+        Gda = functools.reduce(jnp.add, [Gc[j] * da[j] for j in range(k)])
+        return da, -(rz + Gda)
+
+    def max_step(ds, dz):  # largest t with s + t ds, z + t dz >= 0: 1 / max(-ds / s, -dz / z)
+        t = jnp.max(jnp.maximum(-ds * isv, -dz * izv), axis=0)
+        return jnp.where(t > 0, 1.0 / jnp.where(t > 0, t, 1.0), jnp.inf)
+
+    da, ds_a = solve(rhs_aff)
+    dz_a = -d * ds_a - z
+    alpha = jnp.minimum(1.0, max_step(ds_a, dz_a))
+    dsdz = ds_a * dz_a * isv
+    S2 = jnp.sum(jnp.stack([(s + alpha * ds_a) * (z + alpha * dz_a)] + [Gc[j] * dsdz for j in range(k)], axis=1), axis=0)
+    sigma = jnp.clip(S2[0] / degree / mu, 0.0, 1.0) ** 3
+    smu = sigma * mu
+    # corrector: r_c = -s o z - ds_a o dz_a + sigma mu e
+    da, ds = solve(rhs_aff + S2[1:] - smu * st["Gis"])
+    dz = -d * ds - z - dsdz + smu * isv
+    alpha = jnp.minimum(1.0, settings.step_fraction * max_step(ds, dz))
+    return a + alpha * da, s + alpha * ds, z + alpha * dz
+
+
+def _run_lin(core, it, degree, settings, n_iter, refine, early_exit):
+    """_run for linear cones only (see above); same freezing, rejection and tests."""
+    amax_h = _amax(core.h)
+    conv = lambda a, st, loose=False: _lin_converged(core, a, st, settings.tol, amax_h, loose, settings.dual_tol)  # noqa: E731
+
+    def body(it):
+        st = _lin_sums(core, it.a, it.s, it.z)
+        it = it.replace(done=it.done | conv(it.a, st))
+        a, s, z = _lin_step(core, it.a, it.s, it.z, st, degree, settings, refine)
+        low = jnp.minimum(jnp.min(s, axis=0), jnp.min(z, axis=0))
+        ok = (low > 0) & jnp.isfinite(jnp.sum(s + z, axis=0) + jnp.sum(a, axis=0))
+        keep = it.done | ~ok
+        pick = lambda n, o: jnp.where(keep, o, n)  # noqa: E731
+        done = it.done | (~ok & conv(it.a, st, loose=True))
+        return _Iterate(a=pick(a, it.a), s=pick(s, it.s), z=pick(z, it.z), done=done,
+                        steps=jnp.where(keep, it.steps, it.steps + 1))
+
+    if early_exit:
+        _, it = lax.while_loop(lambda c: (c[0] < n_iter) & ~jnp.all(c[1].done), lambda c: (c[0] + 1, body(c[1])), (0, it))
+    else:
+        it, _ = lax.scan(lambda c, _: (body(c), None), it, None, length=n_iter)
+    st = _lin_sums(core, it.a, it.s, it.z)
+    it = it.replace(done=it.done | conv(it.a, st))
+    return it, (st["rx"], st["rz"], st["gap"])
+
+
 def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, early_exit=False):
     """n_iter steps in lax.scan; a lane freezes (jnp.where) once converged.
 
     With kappa: Newton steps towards the relaxed point, no convergence test.
     early_exit: a while_loop that also stops once every lane is done (for
     compacted buffers, outside vmap; same per-lane arithmetic)."""
+
+    if kappa is None and not lay[2] and settings.fused_linear:
+        return _run_lin(core, it, degree, settings, n_iter, refine, early_exit)
 
     def body(it):
         if kappa is None:
@@ -757,6 +871,9 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
 
 
 _COMPACT_MIN_LANES = 8
+# The elastic phase (3 + 6 unknowns) runs in buffers of at least this many lanes, so
+# that its small linear algebra is unrolled (see _unrolled).
+_ELASTIC_MIN_BUFFER = _WIDE_LANES
 
 
 def _capacity(L, settings):
@@ -766,14 +883,15 @@ def _capacity(L, settings):
     return max(1, int(np.ceil(settings.compact_fraction * L)))
 
 
-def _on_lanes(fn, const, state, need, capacity):
+def _on_lanes(fn, const, state, need, capacity, const_lanes_first=None):
     """``state`` with fn applied to the lanes where ``need`` (L,) holds, ``capacity`` lanes at a time.
 
     fn(const_sub, state_sub, active) -> state_sub maps lane-last trees of
     ``capacity`` lanes (``const`` is read only, ``state`` is updated); active
     (capacity,) marks the slots holding a needed lane (the others hold copies of
     some lane and are discarded). Rounds run in a while_loop, as many as the
-    needed lanes fill: none when no lane needs it."""
+    needed lanes fill: none when no lane needs it. const_lanes_first: a tree with the
+    lanes on its leading axis, gathered likewise and passed as (const_sub, its_sub)."""
     L = need.shape[0]
     n = jnp.sum(need.astype(jnp.int32))
     order = jnp.argsort(~need, stable=True).astype(jnp.int32)  # needed lanes first, in lane order
@@ -786,7 +904,10 @@ def _on_lanes(fn, const, state, need, capacity):
         active = r * capacity + slot < n
         src = jnp.minimum(idx, L - 1)
         take = lambda t: jax.tree.map(lambda a: jnp.take(a, src, axis=-1), t)  # noqa: E731
-        new = fn(take(const), take(st), active)
+        c = take(const)
+        if const_lanes_first is not None:
+            c = (c, jax.tree.map(lambda a: jnp.take(a, src, axis=0), const_lanes_first))
+        new = fn(c, take(st), active)
         dst = jnp.where(active, idx, L)  # inactive slots are dropped
         return jax.tree.map(lambda a, b: a.at[..., dst].set(b, mode="drop"), st, new)
 
@@ -872,50 +993,64 @@ class _Solution:
     gap: jax.Array
 
 
-def _map_chunks(fn, tree, chunk):
-    """fn over ``chunk``-lane slices of a lane-last tree (lax.map); L a multiple of chunk."""
-    L = jax.tree.leaves(tree)[0].shape[-1]
+def _map_chunks(fn, tree, chunk, lanes_first=False):
+    """fn over ``chunk``-lane slices of a lane-last tree (lax.map); L a multiple of chunk.
+
+    lanes_first: ``tree`` has the lanes on its LEADING axis (batch-major data); each
+    slice reaches fn batch-major (fn moves it to lane-last, in cache) and no
+    transposes of the inputs run outside. The outputs are lane-last either way."""
+    L = jax.tree.leaves(tree)[0].shape[0 if lanes_first else -1]
     nc = L // chunk
-    to = lambda a: jnp.moveaxis(a.reshape(a.shape[:-1] + (nc, chunk)), -2, 0)  # noqa: E731
+    if lanes_first:
+        to = lambda a: a.reshape((nc, chunk) + a.shape[1:])  # noqa: E731
+    else:
+        to = lambda a: jnp.moveaxis(a.reshape(a.shape[:-1] + (nc, chunk)), -2, 0)  # noqa: E731
     back = lambda a: jnp.moveaxis(a, 0, -2).reshape(a.shape[1:-1] + (L,))  # noqa: E731
     return jax.tree.map(back, lax.map(fn, jax.tree.map(to, tree)))
 
 
-def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0):
-    """Main phase. chunk: the first ``compact_after`` iterations run ``chunk`` lanes at a
-    time (cache); cap: lanes per straggler buffer (0: no buffers)."""
+def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None):
+    """Main phase; returns (solution, elimination). chunk: the first ``compact_after``
+    iterations run ``chunk`` lanes at a time (cache); cap: lanes per straggler buffer
+    (0: no buffers). prep: (prog, elim, x0) of a batch-major chunk -> lane-last,
+    prepared program and elimination (see _forward); then the data are batch-major."""
     k0 = min(settings.compact_after, settings.iterations) if cap else settings.iterations
 
     def head(t):
-        p, e, x = t
+        p, e, x = t if prep is None else prep(*t)
         core = _reduced(p, e)
         if x is None:
             it = _cold_start(core, lay)
         else:
             it = _warm_start(core, _coords(e.N, x - e.x_p), lay, settings.warm_margin)
-        return core, _run(core, it, lay, degree, settings, k0, refine=settings.refine)[0]
+        it, (rx, rz, gap) = _run(core, it, lay, degree, settings, k0, refine=settings.refine)
+        return core, e, (it, _amax(rz), _amax(rx), gap)
 
-    core, it = _map_chunks(head, (prog, elim, x0), chunk) if chunk else head((prog, elim, x0))
+    if chunk:
+        core, elim, state = _map_chunks(head, (prog, elim, x0), chunk, lanes_first=prep is not None)
+    else:
+        core, elim, state = head((prog, elim, x0))
     if k0 < settings.iterations:
 
-        def finish(c, i, active):
-            i, _ = _run(c, i.replace(done=i.done | ~active), lay, degree, settings, settings.iterations - k0,
-                        refine=settings.refine, early_exit=True)
-            return i
+        def finish(c, st, active):
+            i, (rx, rz, gap) = _run(c, st[0].replace(done=st[0].done | ~active), lay, degree, settings,
+                                    settings.iterations - k0, refine=settings.refine, early_exit=True)
+            return i, _amax(rz), _amax(rx), gap
 
-        it = _on_lanes(finish, core, it, ~it.done, cap)
-    rx, rz, gap, _ = _residuals(core, it)
-    return _Solution(
+        state = _on_lanes(finish, core, state, ~state[0].done, cap)
+    it, primal_res, dual_res, gap = state
+    sol = _Solution(
         x=elim.x_p + _mv(elim.N, it.a),
         s=it.s,
         z=it.z,
         elastic=jnp.zeros_like(gap),
         status=jnp.where(it.done, Status.CONVERGED, Status.MAX_ITER).astype(jnp.int32),
         steps=it.steps,
-        primal_res=_amax(rz),
-        dual_res=_amax(rx),
+        primal_res=primal_res,
+        dual_res=dual_res,
         gap=gap,
     )
+    return sol, elim
 
 
 def _phase2(prog, elim, sol1, lay, degree, settings, active=None):
@@ -955,26 +1090,54 @@ def _forward(prog, elim, x0, dims, settings, chunk=None, buffer=None):
     phase only on lanes that need it: gathered into buffers of ``buffer`` lanes
     (default ``compact_fraction`` of L) when there are many lanes, else behind a
     lax.cond."""
+    return _forward_elim(prog, elim, x0, dims, settings, chunk, buffer)[0]
+
+
+def _forward_elim(prog, elim, x0, dims, settings, chunk=None, buffer=None, orig_dims=None):
+    """_forward, also returning the (lane-last) elimination. orig_dims given: prog, elim
+    (or None) and x0 are BATCH-MAJOR and unprepared (slack order of orig_dims); each
+    chunk is moved to lane-last and prepared inside the chunk loop, and the elastic
+    phase gathers its lanes from the batch-major program (see solve_batch)."""
     lay, deg = _layout_internal(dims), dims.degree
-    L = prog.q.shape[-1]
+    bm = orig_dims is not None
+    L = prog.q.shape[0 if bm else -1]
     cap = _capacity(L, settings) if buffer is None or settings.compact_fraction <= 0 else min(buffer, L)
-    if chunk and not cap:  # compaction off: each chunk on its own, as without buffers
-        return _map_chunks(lambda t: _forward(t[0], t[1], t[2], dims, settings), (prog, elim, x0), chunk)
-    sol = _phase1(prog, elim, x0, lay, deg, settings, chunk, cap)
+    if chunk and not cap and not bm:  # compaction off: each chunk on its own, as without buffers
+        sol = _map_chunks(lambda t: _forward(t[0], t[1], t[2], dims, settings), (prog, elim, x0), chunk)
+        return sol, elim
+    prep = None
+    if bm:
+
+        def prep(p, e, x):
+            p, e, x = jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), (p, e, x))
+            p, e = _prepare(p, orig_dims, e)
+            return p, e, x
+
+    sol, elim = _phase1(prog, elim, x0, lay, deg, settings, chunk, cap, prep)
     if not settings.elastic:
-        return sol
+        return sol, elim
+    ecap = min(L, max(cap, _ELASTIC_MIN_BUFFER))
+    if bm:
+
+        def elastic_bm(c, s1, active):
+            e, p = c
+            p = _prepare(jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), p), orig_dims, e)[0]
+            return _phase2(p, e, s1, lay, deg, settings, active)
+
+        return _on_lanes(elastic_bm, elim, sol, sol.status != Status.CONVERGED, ecap, const_lanes_first=prog), elim
     if cap:
 
         def elastic(pe, s1, active):
             return _phase2(pe[0], pe[1], s1, lay, deg, settings, active)
 
-        return _on_lanes(elastic, (prog, elim), sol, sol.status != Status.CONVERGED, cap)
-    return lax.cond(
+        return _on_lanes(elastic, (prog, elim), sol, sol.status != Status.CONVERGED, ecap), elim
+    sol = lax.cond(
         jnp.all(sol.status == Status.CONVERGED),
         lambda s: s,
         lambda s: _phase2(prog, elim, s, lay, deg, settings),
         sol,
     )
+    return sol, elim
 
 
 @functools.lru_cache(maxsize=None)
@@ -1106,14 +1269,24 @@ def _prepare(prog, dims, elim):
     return prog_i, lax.stop_gradient(elim)
 
 
-def _finish(prog, prog_i, dims, elim, sol, settings):
-    """Attach the implicit gradient to x and build SolverInfo (original slack order), lane-last."""
+def _finish(prog, prog_i, dims, elim, sol, settings, batch_major=False):
+    """Attach the implicit gradient to x and build SolverInfo (original slack order), lane-last.
+
+    batch_major: ``prog`` has the lanes on its leading axis (``prog_i`` is lane-last
+    either way; it is only read when differentiating)."""
     x = _implicit_x(settings, _internal_dims(dims), prog_i, elim, _Primal(x=sol.x, s=sol.s, z=sol.z, elastic=sol.elastic))
     perm = _layout(dims)[0]
     z = sol.z if perm is None else jnp.zeros_like(sol.z).at[perm].set(sol.z)
     xs = lax.stop_gradient(x)
     pg = lax.stop_gradient(prog)
-    slack = pg.h - _mv(pg.G, xs)
+    if batch_major:  # row products over the minor axis; only the (M,) slack is moved
+        xb = jnp.moveaxis(xs, -1, 0)
+        slack = jnp.moveaxis(pg.h - jnp.sum(pg.G * xb[:, None, :], axis=-1), 0, -1)
+        wres = jnp.sum(pg.A * xb[:, None, :], axis=-1) - pg.b
+        wrench = jnp.sqrt(jnp.sum(wres**2, axis=-1))
+    else:
+        slack = pg.h - _mv(pg.G, xs)
+        wrench = jnp.sqrt(jnp.sum((_mv(pg.A, xs) - pg.b) ** 2, axis=0))
     if perm is not None:
         slack = slack[perm]
     info = SolverInfo(
@@ -1122,7 +1295,7 @@ def _finish(prog, prog_i, dims, elim, sol, settings):
         primal_res=sol.primal_res,
         dual_res=sol.dual_res,
         gap=sol.gap,
-        wrench_residual=jnp.sqrt(jnp.sum((_mv(pg.A, xs) - pg.b) ** 2, axis=0)),
+        wrench_residual=wrench,
         cone_violation=jnp.maximum(-jnp.min(_min_eig(slack, _layout_internal(dims)), axis=0), 0.0),
         z=z,
     )
@@ -1188,10 +1361,26 @@ def solve_batch(
 
     Same results as ``jax.vmap(solve)``; internally the batch is the minor axis.
     chunk: the first ``compact_after`` iterations run ``chunk`` lanes at a time
-    (``lax.map``: better cache use on a CPU). None: one chunk (best on a GPU).
+    (``lax.map``: better cache use on a CPU; 8 lanes is best on an AVX-512 CPU in
+    float64, see docs/performance.md). Each chunk is moved to the lane axis inside
+    that loop, so the batch-major program is never transposed whole. None: one
+    chunk (best on a GPU).
     buffer: lanes per straggler / elastic buffer; default 4 * chunk, or
     ``compact_fraction`` of the batch without chunks.
     """
     last = lambda t: None if t is None else jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), t)  # noqa: E731
-    x, info = _solve_lanes(last(prog), dims, last(x0), last(elim), settings, chunk, buffer)
+    B = prog.q.shape[0]
+    if chunk is None or chunk >= B or settings.compact_fraction <= 0:
+        x, info = _solve_lanes(last(prog), dims, last(x0), last(elim), settings, chunk, buffer)
+        return jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), (x, info))
+    # Batch-major path: pad to whole chunks with copies of the last problem.
+    pad = -(-B // chunk) * chunk - B
+    widen = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)], axis=0) if pad else a  # noqa: E731
+    ps, el, x0s = jax.tree.map(widen, lax.stop_gradient((prog, elim, x0)))
+    sol, elim_l = _forward_elim(ps, el, x0s, _internal_dims(dims), settings, chunk, buffer if buffer else 4 * chunk,
+                                orig_dims=dims)
+    sol, elim_l = jax.tree.map(lambda a: a[..., :B], (sol, elim_l))
+    # The lane-last prepared program feeds only the implicit gradient (dead code otherwise).
+    prog_i, elim_l = _prepare(last(prog), dims, elim_l)
+    x, info = _finish(prog, prog_i, dims, elim_l, lax.stop_gradient(sol), settings, batch_major=True)
     return jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), (x, info))
