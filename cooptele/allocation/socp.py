@@ -153,8 +153,11 @@ class SolverSettings:
         that of the plain fixed-count loop; only the work on converged lanes is
         saved. compact_fraction = 0 turns it off.
       fused_linear: with linear cones only (a QP), iterate with the stacked row
-        reductions of ``_run_lin`` (same method and tests, about 6 reductions per
-        iteration instead of about 25); False: the generic cone code.
+        reductions of ``_run_lin`` (same method and tests, 6 reductions per
+        iteration instead of about 25, 83 XLA kernels instead of 143). Off by
+        default: on the CPU it is slower (XLA:CPU materialises the stack; 8-lane
+        chunks, main phase 10.9 k vs 17.8 k solves/s at batch 8192); meant for
+        the GPU, where each kernel is a launch (not yet measured there).
     """
 
     iterations: int = static_field(default=20)
@@ -171,7 +174,7 @@ class SolverSettings:
     step_fraction: float = static_field(default=0.99)
     compact_after: int = static_field(default=8)
     compact_fraction: float = static_field(default=0.125)
-    fused_linear: bool = static_field(default=True)
+    fused_linear: bool = static_field(default=False)
 
 
 F64 = SolverSettings()
