@@ -14,6 +14,11 @@ Timing: compile excluded (one warm-up call), ``block_until_ready``, median of
 ``--repeats`` calls. Runs unchanged on a GPU (``jax.devices()[0]`` is recorded).
 
 Usage: python experiments/bench_allocation.py --batches 1 1024 8192 --out docs/results/bench_allocation_cpu.json
+
+``--shard`` runs every JAX solver (ours, qpax, jaxopt.OSQP alike) under shard_map
+over all local devices, e.g. two XLA CPU devices, one per core, with
+XLA_FLAGS=--xla_force_host_platform_device_count=2 (how the batch engine runs on
+a CPU).
 """
 
 from __future__ import annotations
@@ -29,6 +34,8 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as Ps
 
 from cooptele.allocation import clarabel_ref
 
@@ -84,8 +91,9 @@ def main(argv=None):
     ap.add_argument("--precision", choices=["f64", "f32"], default="f64")
     ap.add_argument("--tol", type=float, default=None, help="all solvers; default 1e-6 (f64) / 1e-4 (f32)")
     ap.add_argument("--iterations", type=int, default=14, help="ours, main phase (fixed count)")
-    ap.add_argument("--chunk", type=int, default=None, help="ours: lanes per chunk; default 32 on CPU, none on GPU")
+    ap.add_argument("--chunk", type=int, default=None, help="ours: lanes per chunk; default 8 on CPU, none on GPU")
     ap.add_argument("--buffer", type=int, default=None, help="ours: straggler/elastic buffer lanes; default 4 x chunk")
+    ap.add_argument("--fused-linear", action="store_true", help="ours: the stacked-reduction QP path (socp fused_linear)")
     ap.add_argument("--qpax-max-iter", type=int, default=30)
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
     ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
@@ -94,6 +102,9 @@ def main(argv=None):
     ap.add_argument("--accuracy-n", type=int, default=200, help="lanes compared with Clarabel")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip", nargs="*", default=[], help="solvers to skip: qpax jaxopt_osqp clarabel")
+    ap.add_argument("--shard", action="store_true",
+                    help="every JAX solver (ours, qpax, OSQP alike) runs under shard_map over all local devices, "
+                         "the batch split evenly (e.g. XLA_FLAGS=--xla_force_host_platform_device_count=2: one per core)")
     args = ap.parse_args(argv)
 
     f64 = args.precision == "f64"
@@ -101,9 +112,9 @@ def main(argv=None):
     dtype = jnp.float64 if f64 else jnp.float32
     tol = args.tol if args.tol is not None else (1e-6 if f64 else 1e-4)
     base = socp.F64 if f64 else socp.F32
-    settings = base.replace(tol=tol, iterations=args.iterations)
+    settings = base.replace(tol=tol, iterations=args.iterations, fused_linear=args.fused_linear)
     main_only = settings.replace(elastic=False)
-    chunk = args.chunk if args.chunk is not None else (32 if jax.default_backend() == "cpu" else None)
+    chunk = args.chunk if args.chunk is not None else (8 if jax.default_backend() == "cpu" else None)
 
     dims = rp.allocation_dims(3)
     bmax = max(args.batches + [args.accuracy_n, args.clarabel_n])
@@ -113,12 +124,28 @@ def main(argv=None):
         jax.tree.map(lambda a: a[0], progs_all), dims
     )[1]
 
+    n_dev = len(jax.devices()) if args.shard else 1
+    mesh = Mesh(np.array(jax.devices()), ("b",)) if args.shard else None
+
+    def _compile(fn):
+        """jit; with --shard, shard_map over the devices (a batch smaller than the device count runs unsharded)."""
+        plain = jax.jit(fn)
+        if mesh is None:
+            return plain
+        sharded = jax.jit(jax.shard_map(fn, mesh=mesh, in_specs=Ps("b"), out_specs=Ps("b"), check_vma=False))
+        return lambda p: sharded(p) if p.q.shape[0] % n_dev == 0 and p.q.shape[0] >= n_dev else plain(p)
+
+    def _place(data):
+        if mesh is None or data.q.shape[0] % n_dev:
+            return data
+        return jax.device_put(data, NamedSharding(mesh, Ps("b")))
+
     solvers = {}
     # "_main_phase": elastic phase off, i.e. the cost when no lane is infeasible (the usual
     # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
     for nm, st in (("", settings), ("_main_phase", main_only)):
-        solvers["socp" + nm] = (jax.jit(lambda p, st=st: socp.solve_batch(p, dims, settings=st, chunk=chunk, buffer=args.buffer)), "socp")
-        solvers["ours_poly" + nm] = (jax.jit(lambda p, st=st: socp.solve_batch(p, pdims, settings=st, chunk=chunk, buffer=args.buffer)), "poly")
+        solvers["socp" + nm] = (_compile(lambda p, st=st: socp.solve_batch(p, dims, settings=st, chunk=chunk, buffer=args.buffer)), "socp")
+        solvers["ours_poly" + nm] = (_compile(lambda p, st=st: socp.solve_batch(p, pdims, settings=st, chunk=chunk, buffer=args.buffer)), "poly")
     notes = {}
     if "qpax" not in args.skip:
         try:
@@ -130,7 +157,7 @@ def main(argv=None):
                 )
                 return x, conv, it
 
-            solvers["qpax"] = (jax.jit(jax.vmap(qp)), "poly")
+            solvers["qpax"] = (_compile(jax.vmap(qp)), "poly")
         except ImportError as e:
             notes["qpax"] = f"skipped: qpax not importable ({e}); pip install qpax==0.1.4"
     if "jaxopt_osqp" not in args.skip:
@@ -143,7 +170,7 @@ def main(argv=None):
                 sol = osqp.run(params_obj=(p.P, p.q), params_eq=(p.A, p.b), params_ineq=(p.G, p.h))
                 return sol.params.primal, sol.state.status == 1, sol.state.iter_num
 
-            solvers["jaxopt_osqp"] = (jax.jit(jax.vmap(op)), "poly")
+            solvers["jaxopt_osqp"] = (_compile(jax.vmap(op)), "poly")
         except ImportError as e:
             notes["jaxopt_osqp"] = f"skipped: jaxopt not importable ({e}); pip install jaxopt==0.8.5"
 
@@ -179,7 +206,7 @@ def main(argv=None):
         for b in args.batches:
             if name == "jaxopt_osqp" and b > args.osqp_max_batch:
                 continue
-            data = jax.tree.map(lambda a: a[:b], data_all)
+            data = _place(jax.tree.map(lambda a: a[:b], data_all))
             t, out = _timeit(fn, (data,), args.repeats if b < 65536 else max(2, args.repeats // 2))
             if name.startswith(("socp", "ours_poly")):
                 x, info = out
@@ -219,6 +246,8 @@ def main(argv=None):
         "device_kind": dev.device_kind,
         "platform": dev.platform,
         "cpu_count": os.cpu_count(),
+        "devices": n_dev,
+        "sharded": bool(args.shard),
         "host": platform.processor() or platform.machine(),
         "precision": args.precision,
         "tolerance": tol,
@@ -228,6 +257,7 @@ def main(argv=None):
             "chunk": chunk,
             "buffer": args.buffer or (4 * chunk if chunk else None),  # solve_batch's default
             "compact_after": settings.compact_after,
+            "fused_linear": settings.fused_linear,
             "criterion": "relative: dual, primal residual and gap <= tol (see socp._converged)",
         },
         "qpax": {"backend": "explicit", "max_iter": args.qpax_max_iter, "criterion": "absolute |KKT|_inf <= tol"},

@@ -2,6 +2,8 @@
 # Every GPU measurement of a session, for the device tool (one call per stage):
 #   bash experiments/gpu_session.sh A   # allocation solvers + short closed loop
 #   bash experiments/gpu_session.sh B   # the 30 s paper mission at 10,000 samples + baseline
+#   bash experiments/gpu_session.sh C   # allocation at tol 1e-5 (like-for-like with qpax) and the
+#                                       # fused_linear QP path A/B (session 4 code, not yet run on a GPU)
 # Wheels the image lacks travel in .whl (../shared/tools/gpu-wheels.sh .whl ...).
 set -u
 stage=${1:-A}
@@ -18,6 +20,10 @@ if [ "$stage" = A ]; then
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 1 1024 8192 65536 --skip clarabel --out "$OUT/bench_allocation_gpu_f32.json"
   run 220 python3 experiments/bench_closed_loop.py --mode flight --precision float32 --batches 1 1024 8192 65536 \
       --duration 2 --repeats 2 --baseline-samples 32 --out "$OUT/bench_closed_loop_gpu_flight.json"
+elif [ "$stage" = C ]; then
+  run 200 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 1 1024 8192 65536 --skip clarabel --out "$OUT/bench_allocation_gpu_f64_tol1e-5.json"
+  run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --skip clarabel jaxopt_osqp --out "$OUT/bench_allocation_gpu_f32.json"
+  run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --skip clarabel jaxopt_osqp qpax --fused-linear --out "$OUT/bench_allocation_gpu_f32_fused.json"
 else
   run 560 python3 experiments/bench_closed_loop.py --mode mission --config configs/mission.yaml --precision float32 \
       --batches 10000 --duration 30 --repeats 1 --baseline-samples 32 --out "$OUT/bench_closed_loop_gpu_mission.json"
