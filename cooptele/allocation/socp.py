@@ -47,8 +47,10 @@ Performance notes: inside the solver every array has a trailing lane axis
 (``solve_batch`` moves the batch there) and all reductions run over the major
 axis or are unrolled, which XLA:CPU vectorises; SOC slack rows are stored
 component-major per cone dimension. ``solve_batch(chunk=...)`` bounds the
-working set of the first iterations (CPU cache); stragglers and the elastic
-phase run on gathered buffers (see above).
+working set of the first iterations (CPU cache): the program stays batch-major
+and each chunk is moved to the lane axis inside the chunk loop (8 lanes, one
+AVX-512 vector of float64, is fastest on a CPU); stragglers and the elastic
+phase run on buffers gathered from it (see above).
 """
 
 from __future__ import annotations
