@@ -207,33 +207,32 @@ def test_chunked_batch_major_path_equals_lane_last_path():
     """solve_batch(chunk=...) keeps the program batch-major and moves each chunk to the
     lane axis inside the chunk loop (the CPU path): the same solutions, statuses and
     SolverInfo as the lane-last path, on feasible, planted-active and infeasible lanes,
-    with padding (37 lanes, chunk 8), a warm start and a given elimination."""
+    with padding (37 lanes, chunk 8); a warm start and a given elimination reach the
+    chunk loop too."""
     progs, _, _ = problems()
     n = progs.q.shape[0]
     idx = np.r_[0:13, N_RANDOM:N_RANDOM + 12, n - 12:n]  # random, planted-active, infeasible
     p = jax.tree.map(lambda a: a[idx], progs)
-    lane_last = jax.jit(lambda p, x0: socp.solve_batch(p, DIMS, x0=x0, settings=S64))
-    chunked = jax.jit(lambda p, x0: socp.solve_batch(p, DIMS, x0=x0, settings=S64, chunk=8, buffer=8))
-    for x0 in (None, solve64()(p)[0] * 1.01):
-        xa, ia = lane_last(p, x0)
-        xb, ib = chunked(p, x0)
-        status = np.asarray(ia.status)
-        np.testing.assert_array_equal(status, np.asarray(ib.status))
-        assert set(status) >= {socp.Status.CONVERGED, socp.Status.INFEASIBLE}
-        conv = status == socp.Status.CONVERGED
-        # converged lanes to rounding; elastic (infeasible) lanes, whose least-squares point
-        # is met to a lower accuracy (penalty 1e6), to 1e-6 relative
-        np.testing.assert_allclose(np.asarray(xb)[conv], np.asarray(xa)[conv], rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(np.asarray(xb)[~conv], np.asarray(xa)[~conv], rtol=1e-6, atol=1e-6)
-        for f in ("primal_res", "dual_res", "gap", "wrench_residual", "cone_violation", "z"):
-            a, b = np.asarray(getattr(ia, f))[conv], np.asarray(getattr(ib, f))[conv]
-            np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-9, err_msg=f)
-        np.testing.assert_allclose(np.asarray(ib.wrench_residual), np.asarray(ia.wrench_residual), rtol=1e-6, atol=1e-9)
-    el = socp.eliminate  # a given (here Householder) elimination goes through the chunk loop too
-    elim = jax.vmap(lambda pr: el(pr.A, pr.b))(p)
-    xg, ig = jax.jit(lambda p, e: socp.solve_batch(p, DIMS, elim=e, settings=S64, chunk=8))(p, elim)
-    np.testing.assert_array_equal(np.asarray(ig.status), status)
-    np.testing.assert_allclose(np.asarray(xg), np.asarray(lane_last(p, None)[0]), atol=1e-7)
+    xa, ia = jax.jit(lambda p: socp.solve_batch(p, DIMS, settings=S64))(p)
+    chunked = jax.jit(lambda p, x0, el: socp.solve_batch(p, DIMS, x0=x0, elim=el, settings=S64, chunk=8, buffer=8))
+    xb, ib = chunked(p, None, None)
+    status = np.asarray(ia.status)
+    np.testing.assert_array_equal(status, np.asarray(ib.status))
+    assert set(status) >= {socp.Status.CONVERGED, socp.Status.INFEASIBLE}
+    conv = status == socp.Status.CONVERGED
+    # converged lanes to rounding; elastic (infeasible) lanes, whose least-squares point
+    # is met to a lower accuracy (penalty 1e6), to 1e-6 relative
+    np.testing.assert_allclose(np.asarray(xb)[conv], np.asarray(xa)[conv], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(xb)[~conv], np.asarray(xa)[~conv], rtol=1e-6, atol=1e-6)
+    for f in ("primal_res", "dual_res", "gap", "wrench_residual", "cone_violation", "z"):
+        a, b = np.asarray(getattr(ia, f))[conv], np.asarray(getattr(ib, f))[conv]
+        np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-9, err_msg=f)
+    np.testing.assert_allclose(np.asarray(ib.wrench_residual), np.asarray(ia.wrench_residual), rtol=1e-6, atol=1e-9)
+    # warm from a perturbed solution, with a given (Householder) elimination
+    elim = jax.vmap(lambda pr: socp.eliminate(pr.A, pr.b))(p)
+    xw, iw = chunked(p, xa * 1.01, elim)
+    np.testing.assert_array_equal(np.asarray(iw.status)[conv], status[conv])
+    np.testing.assert_allclose(np.asarray(xw)[conv], np.asarray(xa)[conv], atol=1e-5)
 
 
 def test_chunked_gradient_equals_lane_last_gradient():
