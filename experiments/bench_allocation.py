@@ -94,6 +94,11 @@ def main(argv=None):
     ap.add_argument("--chunk", type=int, default=None, help="ours: lanes per chunk; default 8 on CPU, none on GPU")
     ap.add_argument("--buffer", type=int, default=None, help="ours: straggler/elastic buffer lanes; default 4 x chunk")
     ap.add_argument("--fused-linear", action="store_true", help="ours: the stacked-reduction QP path (socp fused_linear)")
+    ap.add_argument("--kernel", choices=["xla", "pallas"], default="xla",
+                    help="ours on the polyhedral QP: socp SolverSettings.kernel (pallas: one fused kernel per tile); "
+                         "with pallas the xla path runs too, as ours_poly_xla*, in the same run")
+    ap.add_argument("--kernel-lanes", type=int, default=16)
+    ap.add_argument("--kernel-warps", type=int, default=4)
     ap.add_argument("--qpax-max-iter", type=int, default=30)
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
     ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
@@ -145,7 +150,10 @@ def main(argv=None):
     # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
     for nm, st in (("", settings), ("_main_phase", main_only)):
         solvers["socp" + nm] = (_compile(lambda p, st=st: socp.solve_batch(p, dims, settings=st, chunk=chunk, buffer=args.buffer)), "socp")
-        solvers["ours_poly" + nm] = (_compile(lambda p, st=st: socp.solve_batch(p, pdims, settings=st, chunk=chunk, buffer=args.buffer)), "poly")
+        pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps)
+        solvers["ours_poly" + nm] = (_compile(lambda p, st=pst: socp.solve_batch(p, pdims, settings=st, chunk=chunk, buffer=args.buffer)), "poly")
+        if args.kernel != "xla":
+            solvers["ours_poly_xla" + nm] = (_compile(lambda p, st=st: socp.solve_batch(p, pdims, settings=st, chunk=chunk, buffer=args.buffer)), "poly")
     notes = {}
     if "qpax" not in args.skip:
         try:
@@ -258,6 +266,9 @@ def main(argv=None):
             "buffer": args.buffer or (4 * chunk if chunk else None),  # solve_batch's default
             "compact_after": settings.compact_after,
             "fused_linear": settings.fused_linear,
+            "kernel": args.kernel,
+            "kernel_lanes": args.kernel_lanes,
+            "kernel_warps": args.kernel_warps,
             "criterion": "relative: dual, primal residual and gap <= tol (see socp._converged)",
         },
         "qpax": {"backend": "explicit", "max_iter": args.qpax_max_iter, "criterion": "absolute |KKT|_inf <= tol"},

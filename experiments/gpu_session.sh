@@ -4,6 +4,8 @@
 #   bash experiments/gpu_session.sh B   # the 30 s paper mission at 10,000 samples + baseline
 #   bash experiments/gpu_session.sh C   # allocation at tol 1e-5 (like-for-like with qpax) and the
 #                                       # fused_linear QP path A/B (session 4 code, not yet run on a GPU)
+#   bash experiments/gpu_session.sh D   # the Pallas QP kernel: tile sweep (f32, f64), then the allocation
+#                                       # benchmark with it (xla path and qpax in the same run)
 # Wheels the image lacks travel in .whl (../shared/tools/gpu-wheels.sh .whl ...).
 set -u
 stage=${1:-A}
@@ -24,6 +26,13 @@ elif [ "$stage" = C ]; then
   run 200 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 1 1024 8192 65536 --skip clarabel --out "$OUT/bench_allocation_gpu_f64_tol1e-5.json"
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --skip clarabel jaxopt_osqp --out "$OUT/bench_allocation_gpu_f32.json"
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --skip clarabel jaxopt_osqp qpax --fused-linear --out "$OUT/bench_allocation_gpu_f32_fused.json"
+elif [ "$stage" = D ]; then
+  run 130 python3 experiments/sweep_pallas_tiles.py --precision f32 --out "$OUT/sweep_pallas_tiles_f32.json"
+  run 100 python3 experiments/sweep_pallas_tiles.py --precision f64 --tiles 8x2 16x4 32x4 --out "$OUT/sweep_pallas_tiles_f64.json"
+  run 150 python3 experiments/bench_allocation.py --precision f32 --batches 1 1024 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp \
+      --kernel pallas --out "$OUT/bench_allocation_gpu_f32_pallas.json"
+  run 150 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp \
+      --kernel pallas --out "$OUT/bench_allocation_gpu_f64_tol1e-5_pallas.json"
 else
   run 560 python3 experiments/bench_closed_loop.py --mode mission --config configs/mission.yaml --precision float32 \
       --batches 10000 --duration 30 --repeats 1 --baseline-samples 32 --out "$OUT/bench_closed_loop_gpu_mission.json"

@@ -284,6 +284,51 @@ def test_polyhedral_qp_matches_clarabel_both_code_paths():
     assert n_cmp >= 150
 
 
+def test_pallas_kernel_equals_xla_path():
+    """kernel="pallas" (the fused QP kernel of pallas_qp, here in Pallas' interpreter) on
+    polyhedral problems: the same statuses, solutions and SolverInfo as the XLA path, on
+    feasible, planted-active and infeasible lanes (37 lanes: tiles of 16 padded), both
+    phases (main k = 3, elastic k = 9); jax.vmap(solve) reaches the kernel too; its
+    gradient equals the XLA path's on converged lanes."""
+    progs, _, _ = problems()
+    n = progs.q.shape[0]
+    idx = np.r_[0:13, N_RANDOM:N_RANDOM + 12, n - 12:n]
+    sub = jax.tree.map(lambda a: a[idx], progs)
+    poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, DIMS)[0])(sub)
+    pdims = rp.polyhedral_outer(lane(sub, 0), DIMS)[1]
+    st = socp.F64.replace(tol=1e-9, iterations=30)
+    sp = st.replace(kernel="pallas", kernel_lanes=16)
+    xa, ia = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))(poly)
+    xb, ib = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=sp))(poly)
+    status = np.asarray(ia.status)
+    np.testing.assert_array_equal(np.asarray(ib.status), status)
+    assert set(status) >= {socp.Status.CONVERGED, socp.Status.INFEASIBLE}
+    conv = status == socp.Status.CONVERGED
+    np.testing.assert_allclose(np.asarray(xb)[conv], np.asarray(xa)[conv], rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(xb)[~conv], np.asarray(xa)[~conv], rtol=1e-5, atol=1e-5)
+    assert np.max(np.abs(np.asarray(ib.iterations) - np.asarray(ia.iterations))) <= 1
+    for f in ("primal_res", "dual_res", "gap", "wrench_residual", "cone_violation", "z"):
+        a, b = np.asarray(getattr(ia, f))[conv], np.asarray(getattr(ib, f))[conv]
+        np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-8, err_msg=f)
+    xv, iv = jax.jit(jax.vmap(lambda p: socp.solve(p, pdims, settings=sp)))(poly)
+    np.testing.assert_array_equal(np.asarray(iv.status), status)
+    np.testing.assert_allclose(np.asarray(xv)[conv], np.asarray(xa)[conv], rtol=1e-8, atol=1e-8)
+    # implicit gradients do not depend on the iterations that found the solution
+    c = jax.random.normal(jax.random.PRNGKey(5), poly.q.shape)
+    g = [jax.jit(jax.grad(lambda p, s=s: jnp.sum(c * socp.solve_batch(p, pdims, settings=s)[0])))(poly) for s in (st, sp)]
+    for a, b in zip(jax.tree.leaves(g[0]), jax.tree.leaves(g[1])):
+        assert np.all(np.isfinite(np.asarray(b)))
+        a, b = np.asarray(a)[conv], np.asarray(b)[conv]
+        np.testing.assert_allclose(b, a, rtol=1e-5, atol=1e-7 * np.max(np.abs(a)))
+
+
+def test_pallas_settings_are_checked():
+    with pytest.raises(ValueError, match="kernel must be"):
+        socp.F64.replace(kernel="cuda")
+    with pytest.raises(ValueError, match="kernel_lanes must be a power of two"):
+        socp.F64.replace(kernel_lanes=12)
+
+
 def test_float32():
     progs, refs, _ = problems()
     n = 512

@@ -63,6 +63,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from cooptele.allocation import pallas_qp
 from cooptele.struct import pytree_dataclass, static_field
 
 
@@ -160,6 +161,14 @@ class SolverSettings:
         default: on the CPU it is slower (XLA:CPU materialises the stack; 8-lane
         chunks, main phase 10.9 k vs 17.8 k solves/s at batch 8192); meant for
         the GPU, where each kernel is a launch (not yet measured there).
+      kernel: "pallas" runs the iterations of a program with linear cones only (a
+        QP: the polyhedral allocation, its elastic phase) as one fused Pallas kernel
+        per tile of ``kernel_lanes`` lanes (:mod:`cooptele.allocation.pallas_qp`;
+        Triton on a GPU, Pallas' interpreter elsewhere, which is for tests only);
+        each lane iterates until it is done, so no straggler buffers run in the
+        main phase. Programs with second-order cones always use "xla".
+      kernel_lanes, kernel_warps: lanes per kernel tile (a power of two) and Triton
+        warps per tile.
     """
 
     iterations: int = static_field(default=20)
@@ -177,6 +186,15 @@ class SolverSettings:
     compact_after: int = static_field(default=8)
     compact_fraction: float = static_field(default=0.125)
     fused_linear: bool = static_field(default=False)
+    kernel: str = static_field(default="xla")
+    kernel_lanes: int = static_field(default=16)
+    kernel_warps: int = static_field(default=4)
+
+    def __post_init__(self):
+        if self.kernel not in ("xla", "pallas"):
+            raise ValueError(f"SolverSettings.kernel must be 'xla' or 'pallas', got {self.kernel!r}")
+        if self.kernel_lanes < 1 or self.kernel_lanes & (self.kernel_lanes - 1):
+            raise ValueError(f"SolverSettings.kernel_lanes must be a power of two >= 1, got {self.kernel_lanes}")
 
 
 F64 = SolverSettings()
@@ -849,6 +867,13 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
     early_exit: a while_loop that also stops once every lane is done (for
     compacted buffers, outside vmap; same per-lane arithmetic)."""
 
+    if kappa is None and pallas_qp.supported(settings, lay):
+        a, s, z, done, steps, rx, rz, gap = pallas_qp.run(
+            core.P, core.q, core.c0, core.G, core.h, it.a, it.s, it.z, it.done, it.steps, degree=degree,
+            n_iter=n_iter, tol=settings.tol, dual_tol=settings.dual_tol, step_fraction=settings.step_fraction,
+            refine=refine, lanes=settings.kernel_lanes, warps=settings.kernel_warps)
+        # The kernel returns max |r_x|, max |r_z| per lane; as (1, L) rows they read as the residuals.
+        return _Iterate(a=a, s=s, z=z, done=done, steps=steps), (rx[None], rz[None], gap)
     if kappa is None and not lay[2] and settings.fused_linear:
         return _run_lin(core, it, degree, settings, n_iter, refine, early_exit)
 
@@ -1019,6 +1044,8 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None)
     iterations run ``chunk`` lanes at a time (cache); cap: lanes per straggler buffer
     (0: no buffers). prep: (prog, elim, x0) of a batch-major chunk -> lane-last,
     prepared program and elimination (see _forward); then the data are batch-major."""
+    if pallas_qp.supported(settings, lay):
+        cap = 0  # each lane of the kernel iterates until done: no straggler buffers
     k0 = min(settings.compact_after, settings.iterations) if cap else settings.iterations
 
     def head(t):

@@ -1,0 +1,263 @@
+"""The linear-cone iterations of :mod:`cooptele.allocation.socp` as ONE Pallas kernel.
+
+``socp._run_lin`` (the Mehrotra predictor-corrector of a QP after elimination,
+``minimise 0.5 a^T P a + q^T a  s.t.  G a + s = h, s >= 0``) written as a kernel
+over tiles of ``lanes`` problems: a tile's data (G, h, P, q and the iterate) are
+loaded once into registers as (rows, lanes) arrays, every iteration runs inside
+the kernel (a ``while_loop`` that stops when all lanes of the tile are done), and
+only the result is written back. With XLA each iteration is about a hundred
+kernels, each a pass over (rows, batch) arrays in GPU memory; here the memory
+traffic of a whole solve is one read of the problem. Same method, same per-lane
+freezing, step rejection and convergence tests as ``_run_lin`` (the sums run in
+another order, so the iterates agree to rounding, not bitwise).
+
+Rows are padded to a power of two (Triton's tile sizes) with inert rows
+(G = 0, h = 1, s = 1, z = 0) that every row reduction masks out; lanes are
+padded to whole tiles with copies of the last lane, which start done.
+
+Backend: Triton through ``jax.experimental.pallas`` on a GPU; on a CPU the same
+kernel runs in Pallas' interpreter (correct, slow: for tests only).
+Forward only: gradients come from the implicit differentiation of socp, which
+uses the solution and not the iterations.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jax.experimental import pallas as pl
+
+
+def _next_pow2(n):
+    return 1 << max(0, int(n - 1).bit_length())
+
+
+def _compiler_params(warps):
+    try:
+        from jax.experimental.pallas import triton as pltr
+
+        return dict(compiler_params=pltr.CompilerParams(num_warps=warps, num_stages=1))
+    except (ImportError, AttributeError, TypeError):  # pragma: no cover - older jax
+        return {}
+
+
+def _chol(H, k, eps, tiny):
+    """Unrolled lower Cholesky of H (k x k lists of (T,)); socp._chol's clamp of the pivots."""
+    Lf = [[None] * k for _ in range(k)]
+    inv = [None] * k
+    for j in range(k):
+        d = H[j][j]
+        for i in range(j):
+            d = d - Lf[j][i] * Lf[j][i]
+        d = jnp.maximum(d, eps * jnp.abs(H[j][j]) + tiny)
+        Lf[j][j] = jnp.sqrt(d)
+        inv[j] = 1.0 / Lf[j][j]
+        for i in range(j + 1, k):
+            acc = H[i][j]
+            for t in range(j):
+                acc = acc - Lf[i][t] * Lf[j][t]
+            Lf[i][j] = acc * inv[j]
+    return Lf, inv
+
+
+def _chol_solve(fac, r):
+    Lf, inv = fac
+    k = len(inv)
+    y = [None] * k
+    for i in range(k):
+        acc = r[i]
+        for t in range(i):
+            acc = acc - Lf[i][t] * y[t]
+        y[i] = acc * inv[i]
+    x = [None] * k
+    for i in reversed(range(k)):
+        acc = y[i]
+        for t in range(i + 1, k):
+            acc = acc - Lf[t][i] * x[t]
+        x[i] = acc * inv[i]
+    return x
+
+
+def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine,
+            p_ref, q_ref, c0_ref, g_ref, h_ref, a_ref, s_ref, z_ref, done_ref, steps_ref,
+            ao_ref, so_ref, zo_ref, doneo_ref, stepso_ref, rx_ref, rz_ref, gap_ref):
+    dt = h_ref.dtype
+    eps, tiny = float(jnp.finfo(dt).eps), float(jnp.finfo(dt).tiny)
+    G = [g_ref[pl.ds(j * Mp, Mp), :] for j in range(k)]  # k x (Mp, T)
+    h = h_ref[...]
+    P = [[p_ref[i * k + j] for j in range(k)] for i in range(k)]  # (T,)
+    q = [q_ref[j] for j in range(k)]
+    c0 = c0_ref[...]
+    valid = lax.broadcasted_iota(jnp.int32, h.shape, 0) < M  # (Mp, T)
+    zero = jnp.zeros((), dt)
+    rsum = lambda v: jnp.sum(v, axis=0)  # noqa: E731  (G-weighted terms vanish on padded rows)
+    msum = lambda v: jnp.sum(jnp.where(valid, v, zero), axis=0)  # noqa: E731
+    mmax = lambda v: jnp.max(jnp.where(valid, v, zero), axis=0)  # noqa: E731  (of |.|)
+    mmin = lambda v: jnp.min(jnp.where(valid, v, jnp.inf), axis=0)  # noqa: E731
+    amax_h = mmax(jnp.abs(h))
+    amaxv = lambda vs: functools.reduce(jnp.maximum, [jnp.abs(v) for v in vs])  # noqa: E731
+    dtol = tol if dual_tol is None else max(tol, dual_tol)
+
+    def colmv(v):  # sum_j G_j v_j: (Mp, T)
+        return functools.reduce(jnp.add, [G[j] * v[j][None, :] for j in range(k)])
+
+    def sums(a, s, z):
+        Ga = colmv(a)
+        rz = Ga + s - h
+        isv = 1.0 / s
+        d = z * isv
+        t_aff = d * rz - z
+        Gz = [rsum(G[j] * z) for j in range(k)]
+        H = [[None] * k for _ in range(k)]
+        for i in range(k):
+            for j in range(i + 1):
+                H[i][j] = H[j][i] = P[i][j] + rsum(G[i] * G[j] * d)
+        Pa = [functools.reduce(jnp.add, [P[i][j] * a[j] for j in range(k)]) for i in range(k)]
+        rx = [Pa[i] + q[i] + Gz[i] for i in range(k)]
+        return dict(rz=rz, isv=isv, d=d, H=H, gap=msum(s * z), Gt=[rsum(G[j] * t_aff) for j in range(k)],
+                    Gis=[rsum(G[j] * isv) for j in range(k)], rx=rx, Pa=Pa, Gz=Gz,
+                    amax_rz=mmax(jnp.abs(rz)), amax_Ga=mmax(jnp.abs(Ga)), amax_s=mmax(jnp.abs(s)))
+
+    def converged(a, st, loose=False):
+        pobj = functools.reduce(jnp.add, [a[i] * (0.5 * st["Pa"][i] + q[i]) for i in range(k)])
+        if loose:
+            pobj = pobj + c0
+        big_d = jnp.maximum(jnp.maximum(amaxv(st["Pa"]), amaxv(q)), amaxv(st["Gz"]))
+        big_p = jnp.maximum(jnp.maximum(st["amax_Ga"], st["amax_s"]), amax_h)
+        return ((amaxv(st["rx"]) <= dtol * (1.0 + big_d)) & (st["amax_rz"] <= tol * (1.0 + big_p))
+                & (st["gap"] <= tol * (1.0 + jnp.abs(pobj))))
+
+    def step(a, s, z, st):
+        rz, isv, d = st["rz"], st["isv"], st["d"]
+        izv = 1.0 / z
+        fac = _chol(st["H"], k, eps, tiny)
+        mu = st["gap"] / degree
+        rhs_aff = [-st["rx"][i] - st["Gt"][i] for i in range(k)]
+
+        def solve(rhs):
+            da = _chol_solve(fac, rhs)
+            if refine:
+                u = d * colmv(da)
+                r = [rhs[i] - functools.reduce(jnp.add, [P[i][j] * da[j] for j in range(k)]) - rsum(G[i] * u)
+                     for i in range(k)]
+                dd = _chol_solve(fac, r)
+                da = [da[i] + dd[i] for i in range(k)]
+            return da, -(rz + colmv(da))
+
+        def max_step(ds, dz):
+            t = jnp.max(jnp.where(valid, jnp.maximum(-ds * isv, -dz * izv), -jnp.inf), axis=0)
+            return jnp.where(t > 0, 1.0 / jnp.where(t > 0, t, 1.0), jnp.inf)
+
+        da, ds_a = solve(rhs_aff)
+        dz_a = -d * ds_a - z
+        alpha = jnp.minimum(1.0, max_step(ds_a, dz_a))
+        dsdz = ds_a * dz_a * isv
+        mu_aff = msum((s + alpha[None, :] * ds_a) * (z + alpha[None, :] * dz_a)) / degree
+        sg = jnp.clip(mu_aff / mu, 0.0, 1.0)
+        smu = sg * sg * sg * mu
+        rhs = [rhs_aff[i] + rsum(G[i] * dsdz) - smu * st["Gis"][i] for i in range(k)]
+        da, ds = solve(rhs)
+        dz = -d * ds - z - dsdz + smu[None, :] * isv
+        alpha = jnp.minimum(1.0, step_fraction * max_step(ds, dz))
+        s_new = jnp.where(valid, s + alpha[None, :] * ds, s)
+        z_new = jnp.where(valid, z + alpha[None, :] * dz, z)
+        return [a[i] + alpha * da[i] for i in range(k)], s_new, z_new
+
+    def finite(v):
+        return jnp.abs(v) < jnp.inf  # False for inf and NaN
+
+    def body(c):
+        n, a, s, z, done, steps = c
+        st = sums(a, s, z)
+        done = done | converged(a, st)
+        a2, s2, z2 = step(a, s, z, st)
+        low = jnp.minimum(mmin(s2), mmin(z2))
+        ok = (low > 0) & finite(msum(s2 + z2) + functools.reduce(jnp.add, a2))
+        keep = done | ~ok
+        done = done | (~ok & converged(a, st, loose=True))
+        a = [jnp.where(keep, a[i], a2[i]) for i in range(k)]
+        s = jnp.where(keep[None, :], s, s2)
+        z = jnp.where(keep[None, :], z, z2)
+        return n + 1, a, s, z, done, jnp.where(keep, steps, steps + 1)
+
+    def cond(c):
+        return (c[0] < n_iter) & (jnp.max(jnp.where(c[4], 0, 1)) > 0)  # some lane of the tile not done
+
+    init = (jnp.int32(0), [a_ref[j] for j in range(k)], s_ref[...], z_ref[...], done_ref[...] != 0, steps_ref[...])
+    _, a, s, z, done, steps = lax.while_loop(cond, body, init)
+    st = sums(a, s, z)
+    done = done | converged(a, st)
+    for j in range(k):
+        ao_ref[j] = a[j]
+    so_ref[...] = s
+    zo_ref[...] = z
+    doneo_ref[...] = done.astype(jnp.int32)
+    stepso_ref[...] = steps
+    rx_ref[...] = amaxv(st["rx"])
+    rz_ref[...] = st["amax_rz"]
+    gap_ref[...] = st["gap"]
+
+
+def run(P, q, c0, G, h, a, s, z, done, steps, *, degree, n_iter, tol, dual_tol, step_fraction, refine,
+        lanes=16, warps=4, interpret=None):
+    """The iterations of ``socp._run_lin`` on lane-last data, one kernel call.
+
+    Args (L lanes, k unknowns, M rows): P (k, k, L), q (k, L), c0 (L,), G (k, M, L)
+    (column-major), h (M, L), iterate a (k, L), s, z (M, L) with s, z > 0,
+    done (L,) bool, steps (L,) int32.
+    Returns (a, s, z, done, steps, amax |r_x|, amax |r_z|, s^T z) at exit.
+    interpret: None = the interpreter unless the default backend is a GPU.
+    """
+    k, M, L = G.shape
+    dt = h.dtype
+    Mp = _next_pow2(max(M, 16))
+    T = int(lanes)
+    Lp = -(-L // T) * T
+    if interpret is None:
+        interpret = jax.default_backend() not in ("gpu", "cuda", "rocm")
+
+    def lanes_pad(x, fill=None):
+        if Lp == L:
+            return x
+        if fill is None:
+            return jnp.concatenate([x, jnp.repeat(x[..., -1:], Lp - L, axis=-1)], axis=-1)
+        return jnp.concatenate([x, jnp.full(x.shape[:-1] + (Lp - L,), fill, x.dtype)], axis=-1)
+
+    def rows_pad(x, fill):
+        if Mp == M:
+            return x
+        widths = [(0, 0)] * x.ndim
+        widths[-2] = (0, Mp - M)
+        return jnp.pad(x, widths, constant_values=fill)
+
+    Gp = lanes_pad(rows_pad(G, 0.0)).reshape(k * Mp, Lp)
+    hp = lanes_pad(rows_pad(h, 1.0))
+    sp = lanes_pad(rows_pad(s, 1.0))
+    zp = lanes_pad(rows_pad(z, 0.0))
+    args = (lanes_pad(P.reshape(k * k, L)), lanes_pad(q), lanes_pad(c0), Gp, hp, lanes_pad(a), sp, zp,
+            lanes_pad(done.astype(jnp.int32), 1), lanes_pad(steps.astype(jnp.int32)))
+    col = lambda r: pl.BlockSpec((r, T), lambda i: (0, i))  # noqa: E731
+    vec = pl.BlockSpec((T,), lambda i: (i,))
+    in_specs = [col(k * k), col(k), vec, col(k * Mp), col(Mp), col(k), col(Mp), col(Mp), vec, vec]
+    out_specs = [col(k), col(Mp), col(Mp), vec, vec, vec, vec, vec]
+    sd = jax.ShapeDtypeStruct
+    out_shape = [sd((k, Lp), dt), sd((Mp, Lp), dt), sd((Mp, Lp), dt), sd((Lp,), jnp.int32), sd((Lp,), jnp.int32),
+                 sd((Lp,), dt), sd((Lp,), dt), sd((Lp,), dt)]
+    kern = functools.partial(_kernel, k, M, Mp, int(n_iter), float(degree), float(tol),
+                             None if dual_tol is None else float(dual_tol), float(step_fraction), bool(refine))
+    extra = {} if interpret else _compiler_params(warps)
+    out = pl.pallas_call(kern, grid=(Lp // T,), in_specs=in_specs, out_specs=out_specs, out_shape=out_shape,
+                         interpret=interpret, **extra)(*args)
+    ao, so, zo, do, sto, rx, rz, gap = out
+    return (ao[:, :L], so[:M, :L], zo[:M, :L], do[:L] != 0, sto[:L], rx[:L], rz[:L], gap[:L])
+
+
+def supported(settings, lay):
+    """True when the settings ask for the kernel and the cone is linear only."""
+    return getattr(settings, "kernel", "xla") == "pallas" and not lay[2]
+
+
+__all__ = ["run", "supported"]

@@ -1,0 +1,84 @@
+"""Tile shape of the Pallas QP kernel (socp SolverSettings.kernel="pallas") on a GPU, as JSON.
+
+For each (kernel_lanes, kernel_warps): solves/s of ours on the polyhedral allocation
+problems of bench_allocation (main phase and complete) at one batch, with the XLA path
+(kernel="xla") in the same run as the baseline.
+
+Usage (device tool): python experiments/sweep_pallas_tiles.py --precision f32 --out $OUT/sweep_f32.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--precision", choices=["f64", "f32"], default="f32")
+    ap.add_argument("--batch", type=int, default=65536)
+    ap.add_argument("--tiles", nargs="+", default=["8x2", "8x4", "16x2", "16x4", "16x8", "32x4", "32x8", "64x8"],
+                    help="LANESxWARPS")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default="sweep_pallas_tiles.json")
+    args = ap.parse_args(argv)
+    f64 = args.precision == "f64"
+    jax.config.update("jax_enable_x64", f64)
+    from cooptele.allocation import random_problems as rp
+    from cooptele.allocation import socp
+
+    dt = jnp.float64 if f64 else jnp.float32
+    dims = rp.allocation_dims(3)
+    keys = jax.random.split(jax.random.PRNGKey(0), args.batch)
+    progs = jax.jit(jax.vmap(lambda k: rp.sample_allocation(k, dtype=dt)))(keys)
+    poly = jax.jit(jax.vmap(lambda p: rp.polyhedral_outer(p, dims)[0]))(progs)
+    pdims = rp.polyhedral_outer(jax.tree.map(lambda a: a[0], progs), dims)[1]
+    base = (socp.F64 if f64 else socp.F32).replace(tol=1e-6 if f64 else 1e-4, iterations=14)
+
+    def timed(st):
+        f = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))
+        t0 = time.perf_counter()
+        x, info = jax.block_until_ready(f(poly))
+        comp = time.perf_counter() - t0
+        ts = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(poly))
+            ts.append(time.perf_counter() - t0)
+        t = float(np.median(ts))
+        conv = float(np.mean(np.asarray(info.status) == socp.Status.CONVERGED))
+        return {"solves_per_s": args.batch / t, "time_s": t, "first_call_s": comp, "converged": conv,
+                "iterations_median": float(np.median(np.asarray(info.iterations)))}, x
+
+    rows, ref = [], {}
+    for label, st in [("xla", base)] + [(f"pallas {t}", base.replace(kernel="pallas", kernel_lanes=int(t.split("x")[0]),
+                                                                     kernel_warps=int(t.split("x")[1])))
+                                        for t in args.tiles]:
+        for phase, s in (("main", st.replace(elastic=False)), ("complete", st)):
+            try:
+                r, x = timed(s)
+                if label == "xla":
+                    ref[phase] = (x, r["converged"])
+                r["max_abs_dx_vs_xla"] = float(jnp.max(jnp.abs(x - ref[phase][0])))
+            except Exception as e:  # noqa: BLE001 - a tile that does not compile is a result
+                r = {"error": f"{type(e).__name__}: {str(e)[:2000]}"}
+            r.update(solver=label, phase=phase)
+            rows.append(r)
+            print(json.dumps(r)[:400], flush=True)
+    dev = jax.devices()[0]
+    out = {"device_kind": dev.device_kind, "platform": dev.platform, "jax": jax.__version__,
+           "precision": args.precision, "batch": args.batch, "tolerance": base.tol, "rows": rows}
+    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+    with open(args.out, "w") as f:
+        json.dump(out, f, indent=2)
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    main()
