@@ -33,6 +33,10 @@ Algorithm (CVXOPT ``coneqp`` / ECOS style):
   phase, and again for the elastic phase, each buffer stopping once all its
   lanes are done. Converged lanes cost nothing more; the per-lane arithmetic is
   unchanged.
+- **One fused kernel for QPs on a GPU** (``SolverSettings.kernel="pallas"``): with
+  linear cones only, the iterations of both phases run as one Pallas kernel per
+  tile of lanes (:mod:`cooptele.allocation.pallas_qp`), each lane until it is
+  done; same method and tests.
 - **Gradients by implicit differentiation** (``jax.custom_vjp``), never by
   unrolling: the backward pass linearises the KKT conditions with the
   complementarity relaxed to s o z = kappa e (``kappa`` a setting), at a point
