@@ -284,6 +284,30 @@ def test_polyhedral_qp_matches_clarabel_both_code_paths():
     assert n_cmp >= 150
 
 
+def test_infeasibility_certificate_stops_only_infeasible_lanes():
+    """A Farkas certificate (socp._certified) ends the main phase of a lane early only
+    where Clarabel finds the problem infeasible; every status of the complete solve is
+    the one without the certificate (certificate_tol = 0)."""
+    progs, refs, _ = problems()
+    n = progs.q.shape[0]
+    idx = np.r_[0:200, n - N_INFEASIBLE:n]
+    p = jax.tree.map(lambda a: a[idx], progs)
+    infeasible = np.array([refs[i][1] in ("PrimalInfeasible", "AlmostPrimalInfeasible") for i in idx])
+    assert infeasible.sum() >= 50
+    st = S64.replace(iterations=20)
+    (_, im), (_, i0) = [jax.jit(lambda pb, s=s: socp.solve_batch(pb, DIMS, settings=s.replace(elastic=False)))(p)
+                        for s in (st, st.replace(certificate_tol=0.0))]
+    its, its0 = np.asarray(im.iterations), np.asarray(i0.iterations)
+    assert np.all(its[~infeasible] == its0[~infeasible])
+    np.testing.assert_array_equal(np.asarray(im.status)[~infeasible], np.asarray(i0.status)[~infeasible])
+    assert np.all(its0[infeasible] == 20) and np.all(its[infeasible] < 20)
+    assert np.median(its[infeasible]) <= 10
+    (x1, c1), (x0, c0) = [jax.jit(lambda pb, s=s: socp.solve_batch(pb, DIMS, settings=s))(p)
+                          for s in (st, st.replace(certificate_tol=0.0))]
+    np.testing.assert_array_equal(np.asarray(c1.status), np.asarray(c0.status))
+    np.testing.assert_allclose(np.asarray(x1), np.asarray(x0), rtol=1e-9, atol=1e-9)
+
+
 def test_pallas_kernel_equals_xla_path():
     """kernel="pallas" (the fused QP kernel of pallas_qp, here in Pallas' interpreter) on
     polyhedral problems: the same statuses, solutions and SolverInfo as the XLA path, on

@@ -81,9 +81,9 @@ def _chol_solve(fac, r):
     return x
 
 
-def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine,
-            p_ref, q_ref, c0_ref, g_ref, h_ref, a_ref, s_ref, z_ref, done_ref, steps_ref,
-            ao_ref, so_ref, zo_ref, doneo_ref, stepso_ref, rx_ref, rz_ref, gap_ref):
+def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert_tol,
+            p_ref, q_ref, c0_ref, g_ref, h_ref, a_ref, s_ref, z_ref, done_ref, steps_ref, cert_ref,
+            ao_ref, so_ref, zo_ref, doneo_ref, stepso_ref, certo_ref, rx_ref, rz_ref, gap_ref):
     dt = h_ref.dtype
     eps, tiny = float(jnp.finfo(dt).eps), float(jnp.finfo(dt).tiny)
     G = [g_ref[pl.ds(j * Mp, Mp), :] for j in range(k)]  # k x (Mp, T)
@@ -170,9 +170,12 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine,
         return jnp.abs(v) < jnp.inf  # False for inf and NaN
 
     def body(c):
-        n, a, s, z, done, steps = c
+        n, a, s, z, done, steps, cert = c
         st = sums(a, s, z)
         done = done | converged(a, st)
+        hz = msum(h * z)  # socp._certified: a Farkas certificate stops the lane
+        new_cert = (hz < 0) & (amaxv(st["Gz"]) <= cert_tol * -hz) & ~done
+        done, cert = done | new_cert, cert | new_cert
         a2, s2, z2 = step(a, s, z, st)
         low = jnp.minimum(mmin(s2), mmin(z2))
         ok = (low > 0) & finite(msum(s2 + z2) + functools.reduce(jnp.add, a2))
@@ -181,13 +184,14 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine,
         a = [jnp.where(keep, a[i], a2[i]) for i in range(k)]
         s = jnp.where(keep[None, :], s, s2)
         z = jnp.where(keep[None, :], z, z2)
-        return n + 1, a, s, z, done, jnp.where(keep, steps, steps + 1)
+        return n + 1, a, s, z, done, jnp.where(keep, steps, steps + 1), cert
 
     def cond(c):
         return (c[0] < n_iter) & (jnp.max(jnp.where(c[4], 0, 1)) > 0)  # some lane of the tile not done
 
-    init = (jnp.int32(0), [a_ref[j] for j in range(k)], s_ref[...], z_ref[...], done_ref[...] != 0, steps_ref[...])
-    _, a, s, z, done, steps = lax.while_loop(cond, body, init)
+    init = (jnp.int32(0), [a_ref[j] for j in range(k)], s_ref[...], z_ref[...], done_ref[...] != 0, steps_ref[...],
+            cert_ref[...] != 0)
+    _, a, s, z, done, steps, cert = lax.while_loop(cond, body, init)
     st = sums(a, s, z)
     done = done | converged(a, st)
     for j in range(k):
@@ -196,19 +200,20 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine,
     zo_ref[...] = z
     doneo_ref[...] = done.astype(jnp.int32)
     stepso_ref[...] = steps
+    certo_ref[...] = cert.astype(jnp.int32)
     rx_ref[...] = amaxv(st["rx"])
     rz_ref[...] = st["amax_rz"]
     gap_ref[...] = st["gap"]
 
 
-def run(P, q, c0, G, h, a, s, z, done, steps, *, degree, n_iter, tol, dual_tol, step_fraction, refine,
-        lanes=16, warps=4, interpret=None):
+def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual_tol, step_fraction, refine,
+        cert_tol, lanes=16, warps=4, interpret=None):
     """The iterations of ``socp._run_lin`` on lane-last data, one kernel call.
 
     Args (L lanes, k unknowns, M rows): P (k, k, L), q (k, L), c0 (L,), G (k, M, L)
     (column-major), h (M, L), iterate a (k, L), s, z (M, L) with s, z > 0,
-    done (L,) bool, steps (L,) int32.
-    Returns (a, s, z, done, steps, amax |r_x|, amax |r_z|, s^T z) at exit.
+    done (L,) bool, steps (L,) int32, cert (L,) bool (see socp._certified).
+    Returns (a, s, z, done, steps, cert, amax |r_x|, amax |r_z|, s^T z) at exit.
     interpret: None = the interpreter unless the default backend is a GPU.
     """
     k, M, L = G.shape
@@ -238,21 +243,22 @@ def run(P, q, c0, G, h, a, s, z, done, steps, *, degree, n_iter, tol, dual_tol, 
     sp = lanes_pad(rows_pad(s, 1.0))
     zp = lanes_pad(rows_pad(z, 0.0))
     args = (lanes_pad(P.reshape(k * k, L)), lanes_pad(q), lanes_pad(c0), Gp, hp, lanes_pad(a), sp, zp,
-            lanes_pad(done.astype(jnp.int32), 1), lanes_pad(steps.astype(jnp.int32)))
+            lanes_pad(done.astype(jnp.int32), 1), lanes_pad(steps.astype(jnp.int32)), lanes_pad(cert.astype(jnp.int32), 0))
     col = lambda r: pl.BlockSpec((r, T), lambda i: (0, i))  # noqa: E731
     vec = pl.BlockSpec((T,), lambda i: (i,))
-    in_specs = [col(k * k), col(k), vec, col(k * Mp), col(Mp), col(k), col(Mp), col(Mp), vec, vec]
-    out_specs = [col(k), col(Mp), col(Mp), vec, vec, vec, vec, vec]
+    in_specs = [col(k * k), col(k), vec, col(k * Mp), col(Mp), col(k), col(Mp), col(Mp), vec, vec, vec]
+    out_specs = [col(k), col(Mp), col(Mp), vec, vec, vec, vec, vec, vec]
     sd = jax.ShapeDtypeStruct
     out_shape = [sd((k, Lp), dt), sd((Mp, Lp), dt), sd((Mp, Lp), dt), sd((Lp,), jnp.int32), sd((Lp,), jnp.int32),
-                 sd((Lp,), dt), sd((Lp,), dt), sd((Lp,), dt)]
+                 sd((Lp,), jnp.int32), sd((Lp,), dt), sd((Lp,), dt), sd((Lp,), dt)]
     kern = functools.partial(_kernel, k, M, Mp, int(n_iter), float(degree), float(tol),
-                             None if dual_tol is None else float(dual_tol), float(step_fraction), bool(refine))
+                             None if dual_tol is None else float(dual_tol), float(step_fraction), bool(refine),
+                             float(cert_tol))
     extra = {} if interpret else _compiler_params(warps)
     out = pl.pallas_call(kern, grid=(Lp // T,), in_specs=in_specs, out_specs=out_specs, out_shape=out_shape,
                          interpret=interpret, **extra)(*args)
-    ao, so, zo, do, sto, rx, rz, gap = out
-    return (ao[:, :L], so[:M, :L], zo[:M, :L], do[:L] != 0, sto[:L], rx[:L], rz[:L], gap[:L])
+    ao, so, zo, do, sto, ce, rx, rz, gap = out
+    return (ao[:, :L], so[:M, :L], zo[:M, :L], do[:L] != 0, sto[:L], ce[:L] != 0, rx[:L], rz[:L], gap[:L])
 
 
 def supported(settings, lay):

@@ -165,6 +165,12 @@ class SolverSettings:
         default: on the CPU it is slower (XLA:CPU materialises the stack; 8-lane
         chunks, main phase 10.9 k vs 17.8 k solves/s at batch 8192); meant for
         the GPU, where each kernel is a launch (not yet measured there).
+      certificate_tol: a lane of the main phase stops as soon as its multipliers
+        certify that the cone constraints cannot be met with A x = b (Farkas: z in
+        K, h^T z < 0, |G^T z|_inf <= certificate_tol (-h^T z), in the reduced
+        problem); it then goes to the elastic phase like any unconverged lane. On
+        the benchmark problems the ratio falls below 1e-6 within 6-8 iterations on
+        every infeasible lane and stays above 0.1 on every feasible one.
       kernel: "pallas" runs the iterations of a program with linear cones only (a
         QP: the polyhedral allocation, its elastic phase) as one fused Pallas kernel
         per tile of ``kernel_lanes`` lanes (:mod:`cooptele.allocation.pallas_qp`;
@@ -190,6 +196,7 @@ class SolverSettings:
     compact_after: int = static_field(default=8)
     compact_fraction: float = static_field(default=0.125)
     fused_linear: bool = static_field(default=False)
+    certificate_tol: float = static_field(default=1e-6)
     kernel: str = static_field(default="xla")
     kernel_lanes: int = static_field(default=16)
     kernel_warps: int = static_field(default=4)
@@ -202,7 +209,7 @@ class SolverSettings:
 
 
 F64 = SolverSettings()
-F32 = SolverSettings(iterations=20, tol=1e-4, elastic_penalty=1e4, infeasible_tol=1e-2, kappa=1e-4)
+F32 = SolverSettings(iterations=20, tol=1e-4, elastic_penalty=1e4, infeasible_tol=1e-2, kappa=1e-4, certificate_tol=1e-4)
 
 
 @pytree_dataclass
@@ -670,8 +677,9 @@ class _Iterate:
     a: jax.Array  # (m, L)
     s: jax.Array  # (M, L)
     z: jax.Array  # (M, L)
-    done: jax.Array  # (L,) bool
+    done: jax.Array  # (L,) bool: the lane stopped (converged, or cert)
     steps: jax.Array  # (L,) int32
+    cert: jax.Array  # (L,) bool: stopped on a certificate of primal infeasibility
 
 
 def _amax(v):
@@ -699,6 +707,18 @@ def _converged(core, it, rx, rz, gap, terms, tol, loose=False, dual_tol=None):
     big_p = jnp.maximum(jnp.maximum(_amax(Ga), _amax(it.s)), _amax(core.h))
     dtol = tol if dual_tol is None else max(tol, dual_tol)
     return (_amax(rx) <= dtol * (1.0 + big_d)) & (_amax(rz) <= tol * (1.0 + big_p)) & (gap <= tol * (1.0 + jnp.abs(pobj)))
+
+
+def _certified(Gz, hz, settings):
+    """Per lane: z certifies that no a meets G a + s = h, s in K (Farkas): z in K (kept by
+    the iterations), h^T z < 0 and |G^T z|_inf <= certificate_tol (-h^T z). Scale-free."""
+    return (hz < 0) & (_amax(Gz) <= settings.certificate_tol * -hz)
+
+
+def _stop_if_certified(it, cert):
+    """Stop (freeze) a running lane that carries a certificate of infeasibility."""
+    new = cert & ~it.done
+    return it.replace(done=it.done | new, cert=it.cert | new)
 
 
 def _inside(v, lay):
@@ -754,6 +774,7 @@ def _ipm_step(core, it, lay, degree, settings, kappa=None, refine=False):
         z=it.z + alpha * _apply(scal, dz_t, lay, True),
         done=it.done,
         steps=it.steps + 1,
+        cert=it.cert,
     )
 
 
@@ -846,13 +867,14 @@ def _run_lin(core, it, degree, settings, n_iter, refine, early_exit):
     def body(it):
         st = _lin_sums(core, it.a, it.s, it.z)
         it = it.replace(done=it.done | conv(it.a, st))
+        it = _stop_if_certified(it, _certified(st["Gz"], jnp.sum(core.h * it.z, axis=0), settings))
         a, s, z = _lin_step(core, it.a, it.s, it.z, st, degree, settings, refine)
         low = jnp.minimum(jnp.min(s, axis=0), jnp.min(z, axis=0))
         ok = (low > 0) & jnp.isfinite(jnp.sum(s + z, axis=0) + jnp.sum(a, axis=0))
         keep = it.done | ~ok
         pick = lambda n, o: jnp.where(keep, o, n)  # noqa: E731
         done = it.done | (~ok & conv(it.a, st, loose=True))
-        return _Iterate(a=pick(a, it.a), s=pick(s, it.s), z=pick(z, it.z), done=done,
+        return _Iterate(a=pick(a, it.a), s=pick(s, it.s), z=pick(z, it.z), done=done, cert=it.cert,
                         steps=jnp.where(keep, it.steps, it.steps + 1))
 
     if early_exit:
@@ -872,12 +894,13 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
     compacted buffers, outside vmap; same per-lane arithmetic)."""
 
     if kappa is None and pallas_qp.supported(settings, lay):
-        a, s, z, done, steps, rx, rz, gap = pallas_qp.run(
-            core.P, core.q, core.c0, core.G, core.h, it.a, it.s, it.z, it.done, it.steps, degree=degree,
+        out = pallas_qp.run(
+            core.P, core.q, core.c0, core.G, core.h, it.a, it.s, it.z, it.done, it.steps, it.cert, degree=degree,
             n_iter=n_iter, tol=settings.tol, dual_tol=settings.dual_tol, step_fraction=settings.step_fraction,
-            refine=refine, lanes=settings.kernel_lanes, warps=settings.kernel_warps)
+            refine=refine, cert_tol=settings.certificate_tol, lanes=settings.kernel_lanes, warps=settings.kernel_warps)
+        a, s, z, done, steps, cert, rx, rz, gap = out
         # The kernel returns max |r_x|, max |r_z| per lane; as (1, L) rows they read as the residuals.
-        return _Iterate(a=a, s=s, z=z, done=done, steps=steps), (rx[None], rz[None], gap)
+        return _Iterate(a=a, s=s, z=z, done=done, steps=steps, cert=cert), (rx[None], rz[None], gap)
     if kappa is None and not lay[2] and settings.fused_linear:
         return _run_lin(core, it, degree, settings, n_iter, refine, early_exit)
 
@@ -885,6 +908,7 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
         if kappa is None:
             rx, rz, gap, terms = _residuals(core, it)
             it = it.replace(done=it.done | _converged(core, it, rx, rz, gap, terms, settings.tol, dual_tol=settings.dual_tol))
+            it = _stop_if_certified(it, _certified(terms[1], jnp.sum(core.h * it.z, axis=0), settings))
         new = _ipm_step(core, it, lay, degree, settings, kappa, refine)
         # A step that rounds onto the cone boundary (or overflows) is rejected; such
         # a lane is accepted if it meets tol with the gap relative to the full objective.
@@ -950,7 +974,7 @@ def _on_lanes(fn, const, state, need, capacity, const_lanes_first=None):
 
 def _start(a, s, z):
     L = a.shape[-1]
-    return _Iterate(a=a, s=s, z=z, done=jnp.zeros(L, bool), steps=jnp.zeros(L, jnp.int32))
+    return _Iterate(a=a, s=s, z=z, done=jnp.zeros(L, bool), steps=jnp.zeros(L, jnp.int32), cert=jnp.zeros(L, bool))
 
 
 def _cold_start(core, lay):
@@ -1080,7 +1104,7 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None)
         s=it.s,
         z=it.z,
         elastic=jnp.zeros_like(gap),
-        status=jnp.where(it.done, Status.CONVERGED, Status.MAX_ITER).astype(jnp.int32),
+        status=jnp.where(it.done & ~it.cert, Status.CONVERGED, Status.MAX_ITER).astype(jnp.int32),
         steps=it.steps,
         primal_res=primal_res,
         dual_res=dual_res,
