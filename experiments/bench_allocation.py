@@ -96,7 +96,8 @@ def main(argv=None):
     ap.add_argument("--fused-linear", action="store_true", help="ours: the stacked-reduction QP path (socp fused_linear)")
     ap.add_argument("--kernel", choices=["xla", "pallas"], default="xla",
                     help="ours on the polyhedral QP: socp SolverSettings.kernel (pallas: one fused kernel per tile); "
-                         "with pallas the xla path runs too, as ours_poly_xla*, in the same run")
+                         "(with --xla-twin the xla path runs too, as ours_poly_xla*, in the same run)")
+    ap.add_argument("--xla-twin", action="store_true", help="with --kernel pallas: also ours on the xla path")
     ap.add_argument("--kernel-lanes", type=int, default=16)
     ap.add_argument("--kernel-warps", type=int, default=4)
     ap.add_argument("--qpax-max-iter", type=int, default=30)
@@ -106,7 +107,7 @@ def main(argv=None):
     ap.add_argument("--clarabel-n", type=int, default=200)
     ap.add_argument("--accuracy-n", type=int, default=200, help="lanes compared with Clarabel")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--skip", nargs="*", default=[], help="solvers to skip: qpax jaxopt_osqp clarabel")
+    ap.add_argument("--skip", nargs="*", default=[], help="solvers to skip: qpax jaxopt_osqp clarabel socp")
     ap.add_argument("--shard", action="store_true",
                     help="every JAX solver (ours, qpax, OSQP alike) runs under shard_map over all local devices, "
                          "the batch split evenly (e.g. XLA_FLAGS=--xla_force_host_platform_device_count=2: one per core)")
@@ -149,10 +150,11 @@ def main(argv=None):
     # "_main_phase": elastic phase off, i.e. the cost when no lane is infeasible (the usual
     # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
     for nm, st in (("", settings), ("_main_phase", main_only)):
-        solvers["socp" + nm] = (_compile(lambda p, st=st: socp.solve_batch(p, dims, settings=st, chunk=chunk, buffer=args.buffer)), "socp")
+        if "socp" not in args.skip:
+            solvers["socp" + nm] = (_compile(lambda p, st=st: socp.solve_batch(p, dims, settings=st, chunk=chunk, buffer=args.buffer)), "socp")
         pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps)
         solvers["ours_poly" + nm] = (_compile(lambda p, st=pst: socp.solve_batch(p, pdims, settings=st, chunk=chunk, buffer=args.buffer)), "poly")
-        if args.kernel != "xla":
+        if args.kernel != "xla" and args.xla_twin:
             solvers["ours_poly_xla" + nm] = (_compile(lambda p, st=st: socp.solve_batch(p, pdims, settings=st, chunk=chunk, buffer=args.buffer)), "poly")
     notes = {}
     if "qpax" not in args.skip:

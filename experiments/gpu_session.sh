@@ -27,10 +27,10 @@ elif [ "$stage" = C ]; then
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --skip clarabel jaxopt_osqp --out "$OUT/bench_allocation_gpu_f32.json"
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --skip clarabel jaxopt_osqp qpax --fused-linear --out "$OUT/bench_allocation_gpu_f32_fused.json"
 elif [ "$stage" = D ]; then
-  run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp \
+  run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
       --kernel pallas --out "$OUT/bench_allocation_gpu_f32_pallas.json"
   run 130 python3 experiments/sweep_pallas_tiles.py --precision f32 --tiles 16x4 8x2 32x8 --out "$OUT/sweep_pallas_tiles_f32.json"
-  run 150 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp \
+  run 150 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
       --kernel pallas --out "$OUT/bench_allocation_gpu_f64_tol1e-5_pallas.json"
 else
   run 560 python3 experiments/bench_closed_loop.py --mode mission --config configs/mission.yaml --precision float32 \
