@@ -1,0 +1,50 @@
+"""Lower the Pallas QP kernel (cooptele.allocation.pallas_qp) to Triton IR without a GPU.
+
+Checks that every operation of both kernels (main phase: 3 unknowns; elastic phase: 9)
+has a Triton lowering, in float32 and float64, against an abstract sm_90 (H100) target:
+jax.export lowers the jitted call for platform "cuda" (the export step itself then
+refuses the Triton custom call, which is expected and reported as success). PTX
+compilation and speed need the GPU (experiments/gpu_session.sh D).
+
+Usage: .venv/bin/python experiments/lower_pallas_qp.py
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import export
+from jax._src import gpu_info  # private: the abstract target of the lowering
+
+gpu_info.get_gpu_info = lambda: gpu_info.GpuInfo(gpu_version=None, arch_name="9.0", compute_capability=90)
+
+
+def main():
+    jax.config.update("jax_enable_x64", True)
+    from cooptele.allocation import pallas_qp
+
+    ok = True
+    for dt in (jnp.float32, jnp.float64):
+        for k in (3, 9):
+            L, M = 64, 111
+            sds = jax.ShapeDtypeStruct
+            args = (sds((k, k, L), dt), sds((k, L), dt), sds((L,), dt), sds((k, M, L), dt), sds((M, L), dt),
+                    sds((k, L), dt), sds((M, L), dt), sds((M, L), dt), sds((L,), bool), sds((L,), jnp.int32),
+                    sds((L,), bool))
+            f = jax.jit(lambda *a: pallas_qp.run(*a, degree=M, n_iter=14, tol=1e-4, dual_tol=None, step_fraction=0.99,
+                                                 refine=True, cert_tol=1e-6, interpret=False))
+            try:
+                export.export(f, platforms=["cuda"])(*args)
+                res = "lowered and exported"
+            except Exception as e:  # noqa: BLE001
+                msg = str(e)
+                if "custom call safety check" in msg and "xla.gpu.triton" in msg:
+                    res = "lowered to Triton IR (export refuses the Triton custom call, as expected)"
+                else:
+                    res, ok = "FAILED: " + msg[-2000:], False
+            print(f"{jnp.dtype(dt).name} k={k}: {res}", flush=True)
+    raise SystemExit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    main()
