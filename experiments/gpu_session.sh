@@ -6,6 +6,7 @@
 #                                       # fused_linear QP path A/B (session 4 code, not yet run on a GPU)
 #   bash experiments/gpu_session.sh D   # the Pallas QP kernel: tile sweep (f32, f64), then the allocation
 #                                       # benchmark with it (xla path and qpax in the same run)
+#   bash experiments/gpu_session.sh E   # stage D's first figures only, for a nearly spent device budget
 # Wheels the image lacks travel in .whl (../shared/tools/gpu-wheels.sh .whl ...).
 set -u
 stage=${1:-A}
@@ -32,6 +33,10 @@ elif [ "$stage" = D ]; then
   run 130 python3 experiments/sweep_pallas_tiles.py --precision f32 --tiles 16x4 8x2 32x8 --out "$OUT/sweep_pallas_tiles_f32.json"
   run 150 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
       --kernel pallas --out "$OUT/bench_allocation_gpu_f64_tol1e-5_pallas.json"
+elif [ "$stage" = E ]; then
+  run 110 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
+      --kernel pallas --out "$OUT/bench_allocation_gpu_f32_pallas.json"
+  run 80 python3 experiments/sweep_pallas_tiles.py --precision f32 --tiles 16x4 --out "$OUT/sweep_pallas_tiles_f32.json"
 else
   run 560 python3 experiments/bench_closed_loop.py --mode mission --config configs/mission.yaml --precision float32 \
       --batches 10000 --duration 30 --repeats 1 --baseline-samples 32 --out "$OUT/bench_closed_loop_gpu_mission.json"
