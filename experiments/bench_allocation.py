@@ -104,6 +104,9 @@ def main(argv=None):
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
     ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--interleave", action="store_true",
+                    help="per batch, time the solvers in alternation (round r calls every solver once): run-to-run "
+                         "drift of a shared machine then hits all solvers alike; medians per solver as usual")
     ap.add_argument("--clarabel-n", type=int, default=200)
     ap.add_argument("--accuracy-n", type=int, default=200, help="lanes compared with Clarabel")
     ap.add_argument("--seed", type=int, default=0)
@@ -210,6 +213,22 @@ def main(argv=None):
                 "tolerance": 1e-9,
             }
 
+    pre = {}
+    if args.interleave:
+        for b in args.batches:
+            live = {nm: (fn, _place(jax.tree.map(lambda a: a[:b], progs_all if kind == "socp" else poly_all)))
+                    for nm, (fn, kind) in solvers.items() if not (nm == "jaxopt_osqp" and b > args.osqp_max_batch)}
+            outs = {nm: jax.block_until_ready(fn(d)) for nm, (fn, d) in live.items()}  # compile + warm-up
+            times = {nm: [] for nm in live}
+            for _ in range(args.repeats):
+                for nm, (fn, d) in live.items():
+                    t0 = time.perf_counter()
+                    jax.block_until_ready(fn(d))
+                    times[nm].append(time.perf_counter() - t0)
+            for nm in live:
+                pre[(nm, b)] = (float(np.median(times[nm])), outs[nm])
+            del live, outs
+
     for name, (fn, kind) in solvers.items():
         entry = {"problem": kind, "batches": {}}
         data_all = progs_all if kind == "socp" else poly_all
@@ -217,7 +236,10 @@ def main(argv=None):
             if name == "jaxopt_osqp" and b > args.osqp_max_batch:
                 continue
             data = _place(jax.tree.map(lambda a: a[:b], data_all))
-            t, out = _timeit(fn, (data,), args.repeats if b < 65536 else max(2, args.repeats // 2))
+            if args.interleave:
+                t, out = pre[(name, b)]
+            else:
+                t, out = _timeit(fn, (data,), args.repeats if b < 65536 else max(2, args.repeats // 2))
             if name.startswith(("socp", "ours_poly")):
                 x, info = out
                 conv = np.asarray(info.status) == socp.Status.CONVERGED
@@ -275,7 +297,8 @@ def main(argv=None):
         },
         "qpax": {"backend": "explicit", "max_iter": args.qpax_max_iter, "criterion": "absolute |KKT|_inf <= tol"},
         "jaxopt_osqp": {"maxiter": args.osqp_maxiter, "max_batch": args.osqp_max_batch},
-        "timing": f"median of {args.repeats} calls after one warm-up (compile) call; block_until_ready",
+        "timing": f"median of {args.repeats} calls after one warm-up (compile) call; block_until_ready"
+                  + ("; the solvers called in alternation, one call each per round" if args.interleave else ""),
         "versions": {k: _version(k) for k in ("jax", "jaxlib", "qpax", "jaxopt", "clarabel", "numpy")},
         "python": sys.version.split()[0],
         "notes": notes,
