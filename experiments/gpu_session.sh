@@ -10,7 +10,7 @@
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
-# (the .whl of session 5, the wheels that the fetch above pulls in: annotated_types-0.8.0-py3-none-any.whl
+# (what session 5's .whl held: annotated_types-0.8.0-py3-none-any.whl
 # glfw-2.11.1-py2.py3-none-manylinux_2_28_x86_64.whl jaxopt-0.8.5-py3-none-any.whl mujoco-4.0.1-py3-none-any.whl
 # mujoco_core-4.0.1-cp312-cp312-manylinux_2_27_x86_64.manylinux_2_28_x86_64.whl mujoco_mjx-3.17.0-py3-none-
 # any.whl mujoco_studio-4.0.1-cp312-cp312-manylinux_2_27_x86_64.manylinux_2_28_x86_64.whl
