@@ -3,7 +3,8 @@
 ``socp._run_lin`` (the Mehrotra predictor-corrector of a QP after elimination,
 ``minimise 0.5 a^T P a + q^T a  s.t.  G a + s = h, s >= 0``) written as a kernel
 over tiles of ``lanes`` problems: a tile's data (G, h, P, q and the iterate) are
-loaded once into registers as (rows, lanes) arrays, every iteration runs inside
+loaded once as (rows, lanes) arrays (registers, or thread-local memory where
+Triton spills), every iteration runs inside
 the kernel (a ``while_loop`` that stops when all lanes of the tile are done), and
 only the result is written back. With XLA each iteration is about a hundred
 kernels, each a pass over (rows, batch) arrays in GPU memory; here the memory
@@ -18,7 +19,8 @@ padded to whole tiles with copies of the last lane, which start done.
 Backend: Triton through ``jax.experimental.pallas`` on a GPU; on a CPU the same
 kernel runs in Pallas' interpreter (correct, slow: for tests only).
 Forward only: gradients come from the implicit differentiation of socp, which
-uses the solution and not the iterations.
+uses the solution and not the iterations. Not yet timed on a GPU (see
+docs/performance.md, "The fused QP kernel").
 """
 
 from __future__ import annotations
