@@ -31,56 +31,13 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 from jax.experimental import pallas as pl
+from jax.experimental.pallas import triton as pltr
+
+from cooptele.allocation import unrolled
 
 
 def _next_pow2(n):
     return 1 << max(0, int(n - 1).bit_length())
-
-
-def _compiler_params(warps):
-    try:
-        from jax.experimental.pallas import triton as pltr
-
-        return dict(compiler_params=pltr.CompilerParams(num_warps=warps, num_stages=1))
-    except (ImportError, AttributeError, TypeError):  # pragma: no cover - older jax
-        return {}
-
-
-def _chol(H, k, eps, tiny):
-    """Unrolled lower Cholesky of H (k x k lists of (T,)); socp._chol's clamp of the pivots."""
-    Lf = [[None] * k for _ in range(k)]
-    inv = [None] * k
-    for j in range(k):
-        d = H[j][j]
-        for i in range(j):
-            d = d - Lf[j][i] * Lf[j][i]
-        d = jnp.maximum(d, eps * jnp.abs(H[j][j]) + tiny)
-        Lf[j][j] = jnp.sqrt(d)
-        inv[j] = 1.0 / Lf[j][j]
-        for i in range(j + 1, k):
-            acc = H[i][j]
-            for t in range(j):
-                acc = acc - Lf[i][t] * Lf[j][t]
-            Lf[i][j] = acc * inv[j]
-    return Lf, inv
-
-
-def _chol_solve(fac, r):
-    Lf, inv = fac
-    k = len(inv)
-    y = [None] * k
-    for i in range(k):
-        acc = r[i]
-        for t in range(i):
-            acc = acc - Lf[i][t] * y[t]
-        y[i] = acc * inv[i]
-    x = [None] * k
-    for i in reversed(range(k)):
-        acc = y[i]
-        for t in range(i + 1, k):
-            acc = acc - Lf[t][i] * x[t]
-        x[i] = acc * inv[i]
-    return x
 
 
 def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert_tol,
@@ -135,17 +92,17 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
     def step(a, s, z, st):
         rz, isv, d = st["rz"], st["isv"], st["d"]
         izv = 1.0 / z
-        fac = _chol(st["H"], k, eps, tiny)
+        fac = unrolled.chol(st["H"], k, eps, tiny)
         mu = st["gap"] / degree
         rhs_aff = [-st["rx"][i] - st["Gt"][i] for i in range(k)]
 
         def solve(rhs):
-            da = _chol_solve(fac, rhs)
+            da = unrolled.chol_solve(fac, rhs)
             if refine:
                 u = d * colmv(da)
                 r = [rhs[i] - functools.reduce(jnp.add, [P[i][j] * da[j] for j in range(k)]) - rsum(G[i] * u)
                      for i in range(k)]
-                dd = _chol_solve(fac, r)
+                dd = unrolled.chol_solve(fac, r)
                 da = [da[i] + dd[i] for i in range(k)]
             return da, -(rz + colmv(da))
 
@@ -256,7 +213,7 @@ def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual
     kern = functools.partial(_kernel, k, M, Mp, int(n_iter), float(degree), float(tol),
                              None if dual_tol is None else float(dual_tol), float(step_fraction), bool(refine),
                              float(cert_tol))
-    extra = {} if interpret else _compiler_params(warps)
+    extra = {} if interpret else dict(compiler_params=pltr.CompilerParams(num_warps=warps, num_stages=1))
     out = pl.pallas_call(kern, grid=(Lp // T,), in_specs=in_specs, out_specs=out_specs, out_shape=out_shape,
                          interpret=interpret, **extra)(*args)
     ao, so, zo, do, sto, ce, rx, rz, gap = out
@@ -265,7 +222,7 @@ def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual
 
 def supported(settings, lay):
     """True when the settings ask for the kernel and the cone is linear only."""
-    return getattr(settings, "kernel", "xla") == "pallas" and not lay[2]
+    return settings.kernel == "pallas" and not lay[2]
 
 
 __all__ = ["run", "supported"]

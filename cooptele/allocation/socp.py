@@ -67,7 +67,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from cooptele.allocation import pallas_qp
+from cooptele.allocation import pallas_qp, unrolled
 from cooptele.struct import pytree_dataclass, static_field
 
 
@@ -469,21 +469,7 @@ def _chol(H):
             cols.append(col)
             inv.append(ij)
         return jnp.stack(cols, axis=1), jnp.stack(inv)
-    L = [[None] * k for _ in range(k)]
-    inv = [None] * k
-    for j in range(k):
-        d = H[j, j]
-        for i in range(j):
-            d = d - L[j][i] ** 2
-        d = jnp.maximum(d, eps * jnp.abs(H[j, j]) + tiny)
-        L[j][j] = jnp.sqrt(d)
-        inv[j] = 1.0 / L[j][j]
-        for i in range(j + 1, k):
-            acc = H[i, j]
-            for t in range(j):
-                acc = acc - L[i][t] * L[j][t]
-            L[i][j] = acc * inv[j]
-    return L, inv
+    return unrolled.chol(H, k, eps, tiny)
 
 
 def _chol_solve(fac, r):
@@ -503,20 +489,7 @@ def _chol_solve(fac, r):
             acc = y[i] - jnp.sum(jnp.where(rows > i, L[:, i] * jnp.stack([xx if xx is not None else jnp.zeros_like(y[0]) for xx in x]), 0.0), axis=0)
             x[i] = acc * inv[i]
         return jnp.stack(x)
-    k = len(inv)
-    y = [None] * k
-    for i in range(k):
-        acc = r[i]
-        for t in range(i):
-            acc = acc - L[i][t] * y[t]
-        y[i] = acc * inv[i]
-    x = [None] * k
-    for i in reversed(range(k)):
-        acc = y[i]
-        for t in range(i + 1, k):
-            acc = acc - L[t][i] * x[t]
-        x[i] = acc * inv[i]
-    return jnp.stack(x)
+    return jnp.stack(unrolled.chol_solve(fac, r))
 
 
 def _spd_solve(H, r):
