@@ -169,8 +169,10 @@ class SolverSettings:
         certify that the cone constraints cannot be met with A x = b (Farkas: z in
         K, h^T z < 0, |G^T z|_inf <= certificate_tol (-h^T z), in the reduced
         problem); it then goes to the elastic phase like any unconverged lane. On
-        the benchmark problems the ratio falls below 1e-6 within 6-8 iterations on
-        every infeasible lane and stays above 0.1 on every feasible one.
+        the 8192 benchmark problems the ratio stays above 0.08 on every lane that
+        converges and falls below 1e-6 within 8 iterations on every polyhedral
+        lane that ends INFEASIBLE (within 14 on 99.8 % of the SOCP ones);
+        experiments/certificate_margin.py.
       kernel: "pallas" runs the iterations of a program with linear cones only (a
         QP: the polyhedral allocation, its elastic phase) as one fused Pallas kernel
         per tile of ``kernel_lanes`` lanes (:mod:`cooptele.allocation.pallas_qp`;
