@@ -351,6 +351,8 @@ def test_pallas_settings_are_checked():
         socp.F64.replace(kernel="cuda")
     with pytest.raises(ValueError, match="kernel_lanes must be a power of two"):
         socp.F64.replace(kernel_lanes=12)
+    with pytest.raises(ValueError, match="kernel_warps must be a power of two"):
+        socp.F64.replace(kernel_warps=3)
 
 
 def test_float32():

@@ -208,6 +208,8 @@ class SolverSettings:
             raise ValueError(f"SolverSettings.kernel must be 'xla' or 'pallas', got {self.kernel!r}")
         if self.kernel_lanes < 1 or self.kernel_lanes & (self.kernel_lanes - 1):
             raise ValueError(f"SolverSettings.kernel_lanes must be a power of two >= 1, got {self.kernel_lanes}")
+        if self.kernel_warps < 1 or self.kernel_warps & (self.kernel_warps - 1):
+            raise ValueError(f"SolverSettings.kernel_warps must be a power of two >= 1, got {self.kernel_warps}")
 
 
 F64 = SolverSettings()
