@@ -97,6 +97,10 @@ def main(argv=None):
     ap.add_argument("--kernel", choices=["xla", "pallas"], default="xla",
                     help="ours on the polyhedral QP: socp SolverSettings.kernel (pallas: one fused kernel per tile); "
                          "(with --xla-twin the xla path runs too, as ours_poly_xla*, in the same run)")
+    ap.add_argument("--elimination", choices=["closed", "qr"], default="closed",
+                    help="ours: how the wrench equality (14) is eliminated, inside the timed call: closed = "
+                         "random_problems.wrench_elimination (squeeze modes and the closed-form right inverse, read "
+                         "off A), qr = socp's generic Householder QR of A")
     ap.add_argument("--xla-twin", action="store_true", help="with --kernel pallas: also ours on the xla path")
     ap.add_argument("--kernel-lanes", type=int, default=16)
     ap.add_argument("--kernel-warps", type=int, default=4)
@@ -149,16 +153,21 @@ def main(argv=None):
             return data
         return jax.device_put(data, NamedSharding(mesh, Ps("b")))
 
+    elim_of = (lambda p: jax.vmap(rp.wrench_elimination)(p.A, p.b)) if args.elimination == "closed" else (lambda p: None)
+
+    def ours(p, d, st):
+        return socp.solve_batch(p, d, elim=elim_of(p), settings=st, chunk=chunk, buffer=args.buffer)
+
     solvers = {}
     # "_main_phase": elastic phase off, i.e. the cost when no lane is infeasible (the usual
     # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
     for nm, st in (("", settings), ("_main_phase", main_only)):
         if "socp" not in args.skip:
-            solvers["socp" + nm] = (_compile(lambda p, st=st: socp.solve_batch(p, dims, settings=st, chunk=chunk, buffer=args.buffer)), "socp")
+            solvers["socp" + nm] = (_compile(lambda p, st=st: ours(p, dims, st)), "socp")
         pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps)
-        solvers["ours_poly" + nm] = (_compile(lambda p, st=pst: socp.solve_batch(p, pdims, settings=st, chunk=chunk, buffer=args.buffer)), "poly")
+        solvers["ours_poly" + nm] = (_compile(lambda p, st=pst: ours(p, pdims, st)), "poly")
         if args.kernel != "xla" and args.xla_twin:
-            solvers["ours_poly_xla" + nm] = (_compile(lambda p, st=st: socp.solve_batch(p, pdims, settings=st, chunk=chunk, buffer=args.buffer)), "poly")
+            solvers["ours_poly_xla" + nm] = (_compile(lambda p, st=st: ours(p, pdims, st)), "poly")
     notes = {}
     if "qpax" not in args.skip:
         try:
@@ -290,6 +299,8 @@ def main(argv=None):
             "buffer": args.buffer or (4 * chunk if chunk else None),  # solve_batch's default
             "compact_after": settings.compact_after,
             "fused_linear": settings.fused_linear,
+            "elimination": args.elimination + (" (random_problems.wrench_elimination, in the timed call)"
+                                               if args.elimination == "closed" else " (socp Householder QR, in the timed call)"),
             "kernel": args.kernel,
             "kernel_lanes": args.kernel_lanes,
             "kernel_warps": args.kernel_warps,

@@ -2,8 +2,9 @@
 
 Per-problem cost of: 0 iterations (set-up, elimination by QR, final SolverInfo), the same
 with the elimination given, 8 iterations (the chunked first phase), the main phase
-(stragglers included) with and without the elimination given, and the complete solve
-(elastic phase included). Each case is jitted once and the cases are timed in
+(stragglers included) with and without the elimination given, with the closed-form
+elimination of the wrench map computed in the call, and the complete solve (elastic
+phase included), by QR and closed form. Each case is jitted once and the cases are timed in
 alternation (median of --repeats rounds), so drift of a shared machine hits all alike;
 differences of consecutive rows are the phases.
 
@@ -45,11 +46,18 @@ def main(argv=None):
         "8 iterations": (st.replace(iterations=8, elastic=False), None),
         "main phase": (st.replace(elastic=False), None),
         "main phase, elimination given": (st.replace(elastic=False), elim),
+        "main phase, closed-form elimination": (st.replace(elastic=False), "closed"),
+        "complete, closed-form elimination": (st, "closed"),
         "complete": (st, None),
     }
     fns = {}
     for k, (s, el) in cases.items():
-        f = jax.jit(lambda p, el, s=s: socp.solve_batch(p, pdims, elim=el, settings=s, chunk=8))
+        if isinstance(el, str):  # computed inside the call from A (random_problems.wrench_elimination)
+            f = jax.jit(lambda p, _, s=s: socp.solve_batch(p, pdims, elim=jax.vmap(rp.wrench_elimination)(p.A, p.b),
+                                                           settings=s, chunk=8))
+            el = None
+        else:
+            f = jax.jit(lambda p, el, s=s: socp.solve_batch(p, pdims, elim=el, settings=s, chunk=8))
         jax.block_until_ready(f(poly, el))
         fns[k] = (f, el)
     times = {k: [] for k in fns}

@@ -129,9 +129,7 @@ def test_unrolled_and_compact_linear_algebra_agree():
 
 
 def _positions(prog):
-    """Vehicle positions r_i from the skew blocks S(r_i) of the wrench map."""
-    S = jnp.stack([prog.A[3:, 3 * i : 3 * i + 3] for i in range(3)])
-    return jnp.stack([S[:, 2, 1], S[:, 0, 2], S[:, 1, 0]], -1)
+    return rp.positions_from_wrench_map(prog.A)
 
 
 def test_elimination():
@@ -142,6 +140,13 @@ def test_elimination():
         np.testing.assert_allclose(prog.A @ el.x_p, prog.b, atol=1e-11)
     el = socp.eliminate(prog.A, prog.b)
     np.testing.assert_allclose(el.N.T @ el.N, np.eye(3), atol=1e-12)
+    # The closed-form right inverse is the pseudo-inverse A^+ (unique), as QR gives it;
+    # read off A, the positions are the ones the program was built from.
+    cf = rp.wrench_elimination(prog.A, prog.b)
+    np.testing.assert_allclose(cf.R, el.R, atol=1e-13)
+    np.testing.assert_allclose(cf.x_p, el.x_p, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.matrix_rank(np.asarray(cf.N)), 3)
+    np.testing.assert_allclose(rp.wrench_map(_positions(prog)), prog.A, atol=0)
 
 
 @functools.cache

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cooptele.allocation.socp import ConeDims, ConeProgram, Elimination, elimination_from_nullspace
+from cooptele.allocation.socp import ConeDims, ConeProgram, Elimination
 from cooptele.struct import pytree_dataclass
 
 HOVER_MASS = 4.5  # kg, object + 3 vehicles
@@ -120,8 +120,39 @@ def allocation_program(r, t, o, nrm, r_b, w, a, u, f_E, f_prev, eps, lim: Limits
     )
 
 
-def allocation_elimination(r, f_E) -> Elimination:
-    """Closed-form null space of the wrench map for n = 3: pairwise squeeze modes.
+def _inv3_sym(J):
+    """Inverse of a symmetric positive definite (..., 3, 3) by its adjugate."""
+    a, b, c = J[..., 0, 0], J[..., 1, 1], J[..., 2, 2]
+    d, e, f = J[..., 0, 1], J[..., 1, 2], J[..., 0, 2]
+    A, B, C = b * c - e * e, a * c - f * f, a * b - d * d
+    D, E, F = f * e - d * c, d * f - a * e, d * e - b * f
+    det = a * A + d * D + f * F
+    adj = jnp.stack([jnp.stack([A, D, F], -1), jnp.stack([D, B, E], -1), jnp.stack([F, E, C], -1)], -2)
+    return adj / det[..., None, None]
+
+
+def wrench_right_inverse(r):
+    """R = G^T (G G^T)^{-1} of the wrench map G (6, 3n) in closed form, no factorisation.
+
+    With c the centroid of the r_i and d_i = r_i - c, G = T_c G_d where
+    T_c = [[I, 0], [S(c), I]] and G_d G_d^T = diag(n I, J), J = sum_i (|d_i|^2 I - d_i d_i^T);
+    so R = G_d^T diag(I / n, J^{-1}) T_c^{-1}: block row i is
+    [I / n + S(d_i) J^{-1} S(c), -S(d_i) J^{-1}] (S(d)^T = -S(d)). J is invertible unless the
+    contacts are collinear. The least-norm force for a wrench (F, tau): f_i = F / n + w x d_i,
+    w = J^{-1} (tau - c x F)."""
+    n = r.shape[0]
+    c = jnp.mean(r, axis=0)
+    d = r - c
+    eye = jnp.eye(3, dtype=r.dtype)
+    J = jnp.sum(jnp.sum(d * d, -1)[:, None, None] * eye - d[:, :, None] * d[:, None, :], axis=0)
+    Ji = _inv3_sym(J)
+    Sd, Sc = skew(d), skew(c)
+    rows = [jnp.concatenate([eye / n + Sd[i] @ Ji @ Sc, -Sd[i] @ Ji], axis=1) for i in range(n)]
+    return jnp.concatenate(rows, axis=0)
+
+
+def squeeze_modes(r):
+    """Closed-form null space (9, 3) of the wrench map for n = 3: pairwise squeeze modes.
 
     f_i = e, f_j = -e with e along r_i - r_j exerts no net force or torque."""
     assert r.shape[0] == 3, "closed form for three vehicles; use socp.eliminate otherwise"
@@ -131,7 +162,26 @@ def allocation_elimination(r, f_E) -> Elimination:
         e = e / jnp.sqrt(jnp.sum(e * e))
         col = jnp.zeros(9, r.dtype).at[3 * i : 3 * i + 3].set(e).at[3 * j : 3 * j + 3].set(-e)
         cols.append(col)
-    return elimination_from_nullspace(wrench_map(r), f_E, jnp.stack(cols, axis=1))
+    return jnp.stack(cols, axis=1)
+
+
+def allocation_elimination(r, f_E) -> Elimination:
+    """Closed-form elimination of (14) for n = 3 (squeeze modes, closed-form right inverse)."""
+    R = wrench_right_inverse(r)
+    return Elimination(x_p=R @ f_E, N=squeeze_modes(r), R=R)
+
+
+def positions_from_wrench_map(A):
+    """Vehicle positions r (n, 3) read off the skew blocks S(r_i) of a wrench map A (6, 3n)."""
+    S = jnp.stack([A[3:, 3 * i : 3 * i + 3] for i in range(A.shape[1] // 3)])
+    return jnp.stack([S[:, 2, 1], S[:, 0, 2], S[:, 1, 0]], -1)
+
+
+def wrench_elimination(A, b) -> Elimination:
+    """:func:`allocation_elimination` of a program whose equality is the wrench map of (14)
+    (A = [I I I; S(r_1) S(r_2) S(r_3)], as built here): what a user who knows the grasp
+    passes to ``socp.solve(elim=...)`` instead of the generic Householder QR of A."""
+    return allocation_elimination(positions_from_wrench_map(A), b)
 
 
 def _unit(v):
