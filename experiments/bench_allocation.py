@@ -58,7 +58,7 @@ def _timeit(fn, args, repeats):
         t0 = time.perf_counter()
         jax.block_until_ready(fn(*args))
         times.append(time.perf_counter() - t0)
-    return float(np.median(times)), out
+    return times, out
 
 
 def _objective(prog, x):
@@ -97,10 +97,11 @@ def main(argv=None):
     ap.add_argument("--kernel", choices=["xla", "pallas"], default="xla",
                     help="ours on the polyhedral QP: socp SolverSettings.kernel (pallas: one fused kernel per tile); "
                          "(with --xla-twin the xla path runs too, as ours_poly_xla*, in the same run)")
-    ap.add_argument("--elimination", choices=["closed", "qr"], default="closed",
+    ap.add_argument("--elimination", choices=["closed", "qr"], nargs="+", default=["closed"],
                     help="ours: how the wrench equality (14) is eliminated, inside the timed call: closed = "
                          "random_problems.wrench_elimination (squeeze modes and the closed-form right inverse, read "
-                         "off A), qr = socp's generic Householder QR of A")
+                         "off A), qr = socp's generic Householder QR of A. Several: ours runs once per entry, the "
+                         "first under the plain names, the others with the suffix _<entry> (e.g. ours_poly_qr)")
     ap.add_argument("--xla-twin", action="store_true", help="with --kernel pallas: also ours on the xla path")
     ap.add_argument("--kernel-lanes", type=int, default=16)
     ap.add_argument("--kernel-warps", type=int, default=4)
@@ -153,21 +154,22 @@ def main(argv=None):
             return data
         return jax.device_put(data, NamedSharding(mesh, Ps("b")))
 
-    elim_of = (lambda p: jax.vmap(rp.wrench_elimination)(p.A, p.b)) if args.elimination == "closed" else (lambda p: None)
-
-    def ours(p, d, st):
-        return socp.solve_batch(p, d, elim=elim_of(p), settings=st, chunk=chunk, buffer=args.buffer)
+    def ours(p, d, st, elimination):
+        elim = jax.vmap(rp.wrench_elimination)(p.A, p.b) if elimination == "closed" else None
+        return socp.solve_batch(p, d, elim=elim, settings=st, chunk=chunk, buffer=args.buffer)
 
     solvers = {}
     # "_main_phase": elastic phase off, i.e. the cost when no lane is infeasible (the usual
     # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
-    for nm, st in (("", settings), ("_main_phase", main_only)):
-        if "socp" not in args.skip:
-            solvers["socp" + nm] = (_compile(lambda p, st=st: ours(p, dims, st)), "socp")
-        pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps)
-        solvers["ours_poly" + nm] = (_compile(lambda p, st=pst: ours(p, pdims, st)), "poly")
-        if args.kernel != "xla" and args.xla_twin:
-            solvers["ours_poly_xla" + nm] = (_compile(lambda p, st=st: ours(p, pdims, st)), "poly")
+    for el in args.elimination:
+        sfx = "" if el == args.elimination[0] else "_" + el
+        for nm, st in (("", settings), ("_main_phase", main_only)):
+            if "socp" not in args.skip:
+                solvers["socp" + sfx + nm] = (_compile(lambda p, st=st, el=el: ours(p, dims, st, el)), "socp")
+            pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps)
+            solvers["ours_poly" + sfx + nm] = (_compile(lambda p, st=pst, el=el: ours(p, pdims, st, el)), "poly")
+            if args.kernel != "xla" and args.xla_twin:
+                solvers["ours_poly_xla" + sfx + nm] = (_compile(lambda p, st=st, el=el: ours(p, pdims, st, el)), "poly")
     notes = {}
     if "qpax" not in args.skip:
         try:
@@ -235,7 +237,7 @@ def main(argv=None):
                     jax.block_until_ready(fn(d))
                     times[nm].append(time.perf_counter() - t0)
             for nm in live:
-                pre[(nm, b)] = (float(np.median(times[nm])), outs[nm])
+                pre[(nm, b)] = (times[nm], outs[nm])
             del live, outs
 
     for name, (fn, kind) in solvers.items():
@@ -246,9 +248,10 @@ def main(argv=None):
                 continue
             data = _place(jax.tree.map(lambda a: a[:b], data_all))
             if args.interleave:
-                t, out = pre[(name, b)]
+                ts, out = pre[(name, b)]
             else:
-                t, out = _timeit(fn, (data,), args.repeats if b < 65536 else max(2, args.repeats // 2))
+                ts, out = _timeit(fn, (data,), args.repeats if b < 65536 else max(2, args.repeats // 2))
+            t = float(np.median(ts))
             if name.startswith(("socp", "ours_poly")):
                 x, info = out
                 conv = np.asarray(info.status) == socp.Status.CONVERGED
@@ -260,6 +263,8 @@ def main(argv=None):
             entry["batches"][str(b)] = {
                 "time_s": t,
                 "solves_per_s": b / t,
+                "times_s": [float(v) for v in ts],  # every timed call: min(times) is the least disturbed one
+                "solves_per_s_best": b / float(np.min(ts)),
                 "converged_fraction": float(np.mean(conv)),
                 "iterations_median": float(np.median(it)),
                 "iterations_max": int(np.max(it)),
@@ -299,8 +304,9 @@ def main(argv=None):
             "buffer": args.buffer or (4 * chunk if chunk else None),  # solve_batch's default
             "compact_after": settings.compact_after,
             "fused_linear": settings.fused_linear,
-            "elimination": args.elimination + (" (random_problems.wrench_elimination, in the timed call)"
-                                               if args.elimination == "closed" else " (socp Householder QR, in the timed call)"),
+            "elimination": {el: ("random_problems.wrench_elimination" if el == "closed" else "socp Householder QR")
+                            + ", in the timed call; solver names " + ("plain" if el == args.elimination[0] else "suffix _" + el)
+                            for el in args.elimination},
             "kernel": args.kernel,
             "kernel_lanes": args.kernel_lanes,
             "kernel_warps": args.kernel_warps,

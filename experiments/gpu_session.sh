@@ -4,9 +4,9 @@
 #   bash experiments/gpu_session.sh B   # the 30 s paper mission at 10,000 samples + baseline
 #   bash experiments/gpu_session.sh C   # allocation at tol 1e-5 (like-for-like with qpax) and the
 #                                       # fused_linear QP path A/B (session 4 code, not yet run on a GPU)
-#   bash experiments/gpu_session.sh D   # the Pallas QP kernel: tile sweep (f32, f64), then the allocation
-#                                       # benchmark with it (xla path and qpax in the same run)
-#   bash experiments/gpu_session.sh E   # stage D's first figures only, for a nearly spent device budget
+#   bash experiments/gpu_session.sh D   # the Pallas QP kernel, float32, batch 65536: tile sweep 16x4 / 8x2 with the
+#                                       # XLA path as baseline, then the benchmark with qpax in the same run (~9 min)
+#   bash experiments/gpu_session.sh E   # the kernel in float64 at tol 1e-5 with qpax, batches 8192 and 65536
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
@@ -28,7 +28,7 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONUNBUFFERED=1 JAX_PLATFORMS=cuda XLA_PYTHON_CLIENT_PREALLOCATE=false
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu_$stage.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$OUT/gpu_$stage.txt"
-run() { local t=$1; shift; echo "== $*"; timeout "$t" "$@" 2>&1 | tail -40; echo "rc=$?"; }
+run() { local t=$1; shift; echo "== $*"; timeout "$t" "$@" 2>&1 | grep -v -i warn | tail -40; echo "rc=${PIPESTATUS[0]}"; }
 if [ "$stage" = A ]; then
   run 200 python3 experiments/bench_allocation.py --precision f64 --batches 1 1024 8192 65536 --skip clarabel --out "$OUT/bench_allocation_gpu_f64.json"
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 1 1024 8192 65536 --skip clarabel --out "$OUT/bench_allocation_gpu_f32.json"
@@ -38,16 +38,13 @@ elif [ "$stage" = C ]; then
   run 200 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 1 1024 8192 65536 --skip clarabel --out "$OUT/bench_allocation_gpu_f64_tol1e-5.json"
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --skip clarabel jaxopt_osqp --out "$OUT/bench_allocation_gpu_f32.json"
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --skip clarabel jaxopt_osqp qpax --fused-linear --out "$OUT/bench_allocation_gpu_f32_fused.json"
-elif [ "$stage" = D ]; then
-  run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
-      --kernel pallas --out "$OUT/bench_allocation_gpu_f32_pallas.json"
-  run 130 python3 experiments/sweep_pallas_tiles.py --precision f32 --tiles 16x4 8x2 32x8 --out "$OUT/sweep_pallas_tiles_f32.json"
-  run 150 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
-      --kernel pallas --out "$OUT/bench_allocation_gpu_f64_tol1e-5_pallas.json"
-elif [ "$stage" = E ]; then
-  run 110 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
-      --kernel pallas --out "$OUT/bench_allocation_gpu_f32_pallas.json"
-  run 80 python3 experiments/sweep_pallas_tiles.py --precision f32 --tiles 16x4 --out "$OUT/sweep_pallas_tiles_f32.json"
+elif [ "$stage" = D ]; then  # session 6 ran these two as two calls (docs/performance.md)
+  run 330 python3 experiments/sweep_pallas_tiles.py --precision f32 --tiles 16x4 8x2 --repeats 5 --out "$OUT/sweep_pallas_tiles_f32.json"
+  run 240 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
+      --kernel pallas --kernel-lanes 8 --kernel-warps 2 --out "$OUT/bench_allocation_gpu_f32_pallas_65536.json"
+elif [ "$stage" = E ]; then  # not yet run: float64 at qpax's tolerance with the kernel (the elastic kernel compiles ~2 min)
+  run 500 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
+      --kernel pallas --kernel-lanes 8 --kernel-warps 2 --out "$OUT/bench_allocation_gpu_f64_tol1e-5_pallas.json"
 else
   run 560 python3 experiments/bench_closed_loop.py --mode mission --config configs/mission.yaml --precision float32 \
       --batches 10000 --duration 30 --repeats 1 --baseline-samples 32 --out "$OUT/bench_closed_loop_gpu_mission.json"

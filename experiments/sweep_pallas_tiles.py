@@ -42,7 +42,8 @@ def main(argv=None):
     base = (socp.F64 if f64 else socp.F32).replace(tol=1e-6 if f64 else 1e-4, iterations=14)
 
     def timed(st):
-        f = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))
+        # the closed-form elimination of the wrench map, in the call (as bench_allocation's default)
+        f = jax.jit(lambda p: socp.solve_batch(p, pdims, elim=jax.vmap(rp.wrench_elimination)(p.A, p.b), settings=st))
         t0 = time.perf_counter()
         x, info = jax.block_until_ready(f(poly))
         comp = time.perf_counter() - t0

@@ -19,8 +19,10 @@ padded to whole tiles with copies of the last lane, which start done.
 Backend: Triton through ``jax.experimental.pallas`` on a GPU; on a CPU the same
 kernel runs in Pallas' interpreter (correct, slow: for tests only).
 Forward only: gradients come from the implicit differentiation of socp, which
-uses the solution and not the iterations. Not yet timed on a GPU (see
-docs/performance.md, "The fused QP kernel").
+uses the solution and not the iterations. Measured on one H100 (float32, batch
+65536, 111 rows; docs/performance.md, "The fused QP kernel"): the main phase
+(3 unknowns) at 12-14.5 M solves/s, 2.0-2.4x the XLA path; the elastic phase
+(9 unknowns) no faster than XLA and about 110 s to compile.
 """
 
 from __future__ import annotations

@@ -178,9 +178,13 @@ class SolverSettings:
         per tile of ``kernel_lanes`` lanes (:mod:`cooptele.allocation.pallas_qp`;
         Triton on a GPU, Pallas' interpreter elsewhere, which is for tests only);
         each lane iterates until it is done, so no straggler buffers run in the
-        main phase. Programs with second-order cones always use "xla".
+        main phase. Programs with second-order cones always use "xla". On one
+        H100 (float32, batch 65536) the main phase runs 2.0-2.4x the XLA path's
+        rate (12-14.5 M solves/s); the elastic kernel gains nothing and takes
+        about 110 s to compile, hence not the default (docs/performance.md).
       kernel_lanes, kernel_warps: lanes per kernel tile (a power of two) and Triton
-        warps per tile.
+        warps per tile (16 x 4 and 8 x 2 measured alike in the main phase; 8 x 2
+        better for the complete solve).
     """
 
     iterations: int = static_field(default=20)
