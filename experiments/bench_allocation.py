@@ -105,6 +105,8 @@ def main(argv=None):
     ap.add_argument("--xla-twin", action="store_true", help="with --kernel pallas: also ours on the xla path")
     ap.add_argument("--kernel-lanes", type=int, default=16)
     ap.add_argument("--kernel-warps", type=int, default=4)
+    ap.add_argument("--kernel-elastic", action="store_true",
+                    help="with --kernel pallas: the elastic phase in the kernel too (socp kernel_elastic; session 6's GPU run)")
     ap.add_argument("--qpax-max-iter", type=int, default=30)
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
     ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
@@ -166,7 +168,8 @@ def main(argv=None):
         for nm, st in (("", settings), ("_main_phase", main_only)):
             if "socp" not in args.skip:
                 solvers["socp" + sfx + nm] = (_compile(lambda p, st=st, el=el: ours(p, dims, st, el)), "socp")
-            pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps)
+            pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps,
+                             kernel_elastic=args.kernel_elastic)
             solvers["ours_poly" + sfx + nm] = (_compile(lambda p, st=pst, el=el: ours(p, pdims, st, el)), "poly")
             if args.kernel != "xla" and args.xla_twin:
                 solvers["ours_poly_xla" + sfx + nm] = (_compile(lambda p, st=st, el=el: ours(p, pdims, st, el)), "poly")
@@ -310,6 +313,7 @@ def main(argv=None):
             "kernel": args.kernel,
             "kernel_lanes": args.kernel_lanes,
             "kernel_warps": args.kernel_warps,
+            "kernel_elastic": args.kernel_elastic,
             "criterion": "relative: dual, primal residual and gap <= tol (see socp._converged)",
         },
         "qpax": {"backend": "explicit", "max_iter": args.qpax_max_iter, "criterion": "absolute |KKT|_inf <= tol"},

@@ -4,8 +4,9 @@
 #   bash experiments/gpu_session.sh B   # the 30 s paper mission at 10,000 samples + baseline
 #   bash experiments/gpu_session.sh C   # allocation at tol 1e-5 (like-for-like with qpax) and the
 #                                       # fused_linear QP path A/B (session 4 code, not yet run on a GPU)
-#   bash experiments/gpu_session.sh D   # the Pallas QP kernel, float32, batch 65536: tile sweep 16x4 / 8x2 with the
-#                                       # XLA path as baseline, then the benchmark with qpax in the same run (~9 min)
+#   bash experiments/gpu_session.sh D   # the Pallas QP kernel (main phase; elastic phase on XLA, the default since
+#                                       # session 6), float32, batch 65536: tile sweep 16x4 / 8x2 with the XLA path
+#                                       # as baseline, then the benchmark with qpax in the same run (~6 min)
 #   bash experiments/gpu_session.sh E   # the kernel in float64 at tol 1e-5 with qpax, batches 8192 and 65536
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
@@ -38,7 +39,7 @@ elif [ "$stage" = C ]; then
   run 200 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 1 1024 8192 65536 --skip clarabel --out "$OUT/bench_allocation_gpu_f64_tol1e-5.json"
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --skip clarabel jaxopt_osqp --out "$OUT/bench_allocation_gpu_f32.json"
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --skip clarabel jaxopt_osqp qpax --fused-linear --out "$OUT/bench_allocation_gpu_f32_fused.json"
-elif [ "$stage" = D ]; then  # session 6 ran these two as two calls (docs/performance.md)
+elif [ "$stage" = D ]; then  # session 6 ran these two with --kernel-elastic (then the only mode), as two calls
   run 330 python3 experiments/sweep_pallas_tiles.py --precision f32 --tiles 16x4 8x2 --repeats 5 --out "$OUT/sweep_pallas_tiles_f32.json"
   run 240 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
       --kernel pallas --kernel-lanes 8 --kernel-warps 2 --out "$OUT/bench_allocation_gpu_f32_pallas_65536.json"

@@ -26,6 +26,8 @@ def main(argv=None):
     ap.add_argument("--tiles", nargs="+", default=["8x2", "8x4", "16x2", "16x4", "16x8", "32x4", "32x8", "64x8"],
                     help="LANESxWARPS")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--kernel-elastic", action="store_true",
+                    help="the elastic phase in the kernel too (socp kernel_elastic; session 6's run); default: main phase only")
     ap.add_argument("--out", default="sweep_pallas_tiles.json")
     args = ap.parse_args(argv)
     f64 = args.precision == "f64"
@@ -59,7 +61,8 @@ def main(argv=None):
 
     rows, ref = [], {}
     for label, st in [("xla", base)] + [(f"pallas {t}", base.replace(kernel="pallas", kernel_lanes=int(t.split("x")[0]),
-                                                                     kernel_warps=int(t.split("x")[1])))
+                                                                     kernel_warps=int(t.split("x")[1]),
+                                                                     kernel_elastic=args.kernel_elastic))
                                         for t in args.tiles]:
         for phase, s in (("main", st.replace(elastic=False)), ("complete", st)):
             try:
@@ -74,7 +77,8 @@ def main(argv=None):
             print(json.dumps(r)[:400], flush=True)
     dev = jax.devices()[0]
     out = {"device_kind": dev.device_kind, "platform": dev.platform, "jax": jax.__version__,
-           "precision": args.precision, "batch": args.batch, "tolerance": base.tol, "rows": rows}
+           "precision": args.precision, "batch": args.batch, "kernel_elastic": args.kernel_elastic,
+           "tolerance": base.tol, "rows": rows}
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as f:
         json.dump(out, f, indent=2)

@@ -317,8 +317,9 @@ def test_pallas_kernel_equals_xla_path():
     """kernel="pallas" (the fused QP kernel of pallas_qp, here in Pallas' interpreter) on
     polyhedral problems: the same statuses, solutions and SolverInfo as the XLA path, on
     feasible, planted-active and infeasible lanes (37 lanes: tiles of 16 padded), both
-    phases (main k = 3, elastic k = 9); jax.vmap(solve) reaches the kernel too; its
-    gradient equals the XLA path's on converged lanes."""
+    phases (main k = 3, elastic k = 9 with kernel_elastic; the default, main phase only,
+    too); jax.vmap(solve) reaches the kernel too; its gradient equals the XLA path's on
+    converged lanes."""
     progs, _, _ = problems()
     n = progs.q.shape[0]
     idx = np.r_[0:13, N_RANDOM:N_RANDOM + 12, n - 12:n]
@@ -326,10 +327,14 @@ def test_pallas_kernel_equals_xla_path():
     poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, DIMS)[0])(sub)
     pdims = rp.polyhedral_outer(lane(sub, 0), DIMS)[1]
     st = socp.F64.replace(tol=1e-9, iterations=30)
-    sp = st.replace(kernel="pallas", kernel_lanes=16)
+    sp = st.replace(kernel="pallas", kernel_lanes=16, kernel_elastic=True)
     xa, ia = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))(poly)
     xb, ib = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=sp))(poly)
     status = np.asarray(ia.status)
+    # the default: the kernel in the main phase only, the elastic phase on the XLA path
+    xm, im = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=sp.replace(kernel_elastic=False)))(poly)
+    np.testing.assert_array_equal(np.asarray(im.status), status)
+    np.testing.assert_allclose(np.asarray(xm), np.asarray(xa), rtol=1e-5, atol=1e-5)
     np.testing.assert_array_equal(np.asarray(ib.status), status)
     assert set(status) >= {socp.Status.CONVERGED, socp.Status.INFEASIBLE}
     conv = status == socp.Status.CONVERGED

@@ -22,7 +22,8 @@ Forward only: gradients come from the implicit differentiation of socp, which
 uses the solution and not the iterations. Measured on one H100 (float32, batch
 65536, 111 rows; docs/performance.md, "The fused QP kernel"): the main phase
 (3 unknowns) at 12-14.5 M solves/s, 2.0-2.4x the XLA path; the elastic phase
-(9 unknowns) no faster than XLA and about 110 s to compile.
+(9 unknowns) slower than XLA and about 110 s to compile, so socp runs it only
+with ``SolverSettings.kernel_elastic``.
 """
 
 from __future__ import annotations

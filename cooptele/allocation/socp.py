@@ -34,9 +34,10 @@ Algorithm (CVXOPT ``coneqp`` / ECOS style):
   lanes are done. Converged lanes cost nothing more; the per-lane arithmetic is
   unchanged.
 - **One fused kernel for QPs on a GPU** (``SolverSettings.kernel="pallas"``): with
-  linear cones only, the iterations of both phases run as one Pallas kernel per
-  tile of lanes (:mod:`cooptele.allocation.pallas_qp`), each lane until it is
-  done; same method and tests.
+  linear cones only, the main-phase iterations (and with ``kernel_elastic`` the
+  elastic ones) run as one Pallas kernel per tile of lanes
+  (:mod:`cooptele.allocation.pallas_qp`), each lane until it is done; same
+  method and tests.
 - **Gradients by implicit differentiation** (``jax.custom_vjp``), never by
   unrolling: the backward pass linearises the KKT conditions with the
   complementarity relaxed to s o z = kappa e (``kappa`` a setting), at a point
@@ -185,6 +186,10 @@ class SolverSettings:
       kernel_lanes, kernel_warps: lanes per kernel tile (a power of two) and Triton
         warps per tile (16 x 4 and 8 x 2 measured alike in the main phase; 8 x 2
         better for the complete solve).
+      kernel_elastic: with kernel="pallas", run the elastic phase (9 unknowns) in
+        the kernel too. Off by default: on one H100 the elastic kernel was slower
+        than the XLA path there (0.35-0.43 vs 0.27 us per problem of the batch)
+        and takes about 110 s to compile; the main phase keeps the kernel.
     """
 
     iterations: int = static_field(default=20)
@@ -206,6 +211,7 @@ class SolverSettings:
     kernel: str = static_field(default="xla")
     kernel_lanes: int = static_field(default=16)
     kernel_warps: int = static_field(default=4)
+    kernel_elastic: bool = static_field(default=False)
 
     def __post_init__(self):
         if self.kernel not in ("xla", "pallas"):
@@ -1102,7 +1108,8 @@ def _phase2(prog, elim, sol1, lay, degree, settings, active=None):
     it = _cold_start(core, lay)
     if active is not None:
         it = it.replace(done=~active | (sol1.status == Status.CONVERGED))
-    it, (rx, rz, gap) = _run(core, it, lay, degree, settings, settings.elastic_iterations, refine=True,
+    run_st = settings if settings.kernel_elastic else settings.replace(kernel="xla")  # see kernel_elastic
+    it, (rx, rz, gap) = _run(core, it, lay, degree, run_st, settings.elastic_iterations, refine=True,
                              early_exit=active is not None)
     x = elim.x_p + _mv(_elastic_basis(elim, settings.elastic_penalty), it.a)
     res = jnp.sqrt(jnp.sum((_mv(prog.A, x) - prog.b) ** 2, axis=0))
