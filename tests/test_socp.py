@@ -147,6 +147,10 @@ def test_elimination():
     np.testing.assert_allclose(cf.x_p, el.x_p, atol=1e-12)
     np.testing.assert_allclose(np.linalg.matrix_rank(np.asarray(cf.N)), 3)
     np.testing.assert_allclose(rp.wrench_map(_positions(prog)), prog.A, atol=0)
+    # socp's generic "null space given" elimination (Cholesky of A A^T) agrees with the closed form
+    gn = socp.elimination_from_nullspace(prog.A, prog.b, cf.N)
+    np.testing.assert_allclose(gn.R, cf.R, atol=1e-13)
+    np.testing.assert_allclose(gn.x_p, cf.x_p, atol=1e-12)
 
 
 @functools.cache
