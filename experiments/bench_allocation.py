@@ -105,8 +105,13 @@ def main(argv=None):
     ap.add_argument("--xla-twin", action="store_true", help="with --kernel pallas: also ours on the xla path")
     ap.add_argument("--kernel-lanes", type=int, default=16)
     ap.add_argument("--kernel-warps", type=int, default=4)
-    ap.add_argument("--kernel-elastic", action="store_true",
-                    help="with --kernel pallas: the elastic phase in the kernel too (socp kernel_elastic; session 6's GPU run)")
+    ap.add_argument("--kernel-elastic", choices=["off", "on"], nargs="+", default=["off"],
+                    help="with --kernel pallas: the elastic phase in the kernel too (socp kernel_elastic); several: "
+                         "one run each, 'on' after the first with the suffix _kel")
+    ap.add_argument("--blocks", choices=["on", "off"], nargs="+", default=["on"],
+                    help="ours: ConeDims.blocks declared (on: the elastic phase works on each row's vehicle, "
+                         "socp._BlockedG) or not (off: dense 9-column elastic rows); several: 'off' after the "
+                         "first with the suffix _dense")
     ap.add_argument("--qpax-max-iter", type=int, default=30)
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
     ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
@@ -163,16 +168,25 @@ def main(argv=None):
     solvers = {}
     # "_main_phase": elastic phase off, i.e. the cost when no lane is infeasible (the usual
     # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
+    kel_modes = args.kernel_elastic if args.kernel != "xla" else ["off"]
     for el in args.elimination:
-        sfx = "" if el == args.elimination[0] else "_" + el
-        for nm, st in (("", settings), ("_main_phase", main_only)):
-            if "socp" not in args.skip:
-                solvers["socp" + sfx + nm] = (_compile(lambda p, st=st, el=el: ours(p, dims, st, el)), "socp")
-            pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps,
-                             kernel_elastic=args.kernel_elastic)
-            solvers["ours_poly" + sfx + nm] = (_compile(lambda p, st=pst, el=el: ours(p, pdims, st, el)), "poly")
-            if args.kernel != "xla" and args.xla_twin:
-                solvers["ours_poly_xla" + sfx + nm] = (_compile(lambda p, st=st, el=el: ours(p, pdims, st, el)), "poly")
+        for blk in args.blocks:
+            d_s, d_p = (dims, pdims) if blk == "on" else (dims.replace(blocks=()), pdims.replace(blocks=()))
+            for kel in kel_modes:
+                sfx = ("" if el == args.elimination[0] else "_" + el) + ("" if blk == args.blocks[0] else "_dense") \
+                    + ("" if kel == kel_modes[0] else "_kel")
+                first_kel = kel == kel_modes[0]
+                for nm, st in (("", settings), ("_main_phase", main_only)):
+                    if nm and not first_kel:  # the main phase does not depend on kernel_elastic
+                        continue
+                    if "socp" not in args.skip and first_kel:
+                        solvers["socp" + sfx + nm] = (_compile(lambda p, st=st, el=el, d=d_s: ours(p, d, st, el)), "socp")
+                    pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps,
+                                     kernel_elastic=kel == "on")
+                    solvers["ours_poly" + sfx + nm] = (_compile(lambda p, st=pst, el=el, d=d_p: ours(p, d, st, el)), "poly")
+                    if args.kernel != "xla" and args.xla_twin and first_kel:
+                        solvers["ours_poly_xla" + sfx + nm] = (
+                            _compile(lambda p, st=st, el=el, d=d_p: ours(p, d, st, el)), "poly")
     notes = {}
     if "qpax" not in args.skip:
         try:
@@ -314,6 +328,7 @@ def main(argv=None):
             "kernel_lanes": args.kernel_lanes,
             "kernel_warps": args.kernel_warps,
             "kernel_elastic": args.kernel_elastic,
+            "blocks": args.blocks,
             "criterion": "relative: dual, primal residual and gap <= tol (see socp._converged)",
         },
         "qpax": {"backend": "explicit", "max_iter": args.qpax_max_iter, "criterion": "absolute |KKT|_inf <= tol"},

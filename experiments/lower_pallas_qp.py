@@ -1,6 +1,7 @@
 """Lower the Pallas QP kernel (cooptele.allocation.pallas_qp) to Triton IR without a GPU.
 
-Checks that every operation of both kernels (main phase: 3 unknowns; elastic phase: 9)
+Checks that every operation of the kernels (main phase: 3 unknowns; elastic phase: 9, dense and
+blocked, see socp._BlockedG)
 has a Triton lowering, in float32 and float64, against an abstract sm_90 (H100) target:
 jax.export lowers the jitted call for platform "cuda" (the export step itself then
 refuses the Triton custom call, which is expected and reported as success). PTX
@@ -25,14 +26,19 @@ def main():
 
     ok = True
     for dt in (jnp.float32, jnp.float64):
-        for k in (3, 9):
+        for k, blocked in ((3, False), (9, False), (9, True)):
             L, M = 64, 111
             sds = jax.ShapeDtypeStruct
-            args = (sds((k, k, L), dt), sds((k, L), dt), sds((L,), dt), sds((k, M, L), dt), sds((M, L), dt),
+            kg = 3 if blocked else k  # blocked: the elastic phase with ConeDims.blocks (3 x 37 rows)
+            args = (sds((k, k, L), dt), sds((k, L), dt), sds((L,), dt), sds((kg, M, L), dt), sds((M, L), dt),
                     sds((k, L), dt), sds((M, L), dt), sds((M, L), dt), sds((L,), bool), sds((L,), jnp.int32),
                     sds((L,), bool))
-            f = jax.jit(lambda *a: pallas_qp.run(*a, degree=M, n_iter=14, tol=1e-4, dual_tol=None, step_fraction=0.99,
-                                                 refine=True, cert_tol=1e-6, interpret=False))
+            extra = dict(runs=((0, 37), (37, 74), (74, 111))) if blocked else {}
+            f = jax.jit(lambda *a, extra=extra, blocked=blocked: pallas_qp.run(
+                *a[:11], degree=M, n_iter=14, tol=1e-4, dual_tol=None, step_fraction=0.99, refine=True, cert_tol=1e-6,
+                interpret=False, basis=a[11] if blocked else None, **extra))
+            if blocked:
+                args = args + (sds((9, 9, L), dt),)
             try:
                 export.export(f, platforms=["cuda"])(*args)
                 res = "lowered and exported"
@@ -42,7 +48,7 @@ def main():
                     res = "lowered to Triton IR (export refuses the Triton custom call, as expected)"
                 else:
                     res, ok = "FAILED: " + msg[-2000:], False
-            print(f"{jnp.dtype(dt).name} k={k}: {res}", flush=True)
+            print(f"{jnp.dtype(dt).name} k={k}{' blocked' if blocked else ''}: {res}", flush=True)
     raise SystemExit(0 if ok else 1)
 
 

@@ -128,6 +128,87 @@ def test_unrolled_and_compact_linear_algebra_agree():
         np.testing.assert_allclose(np.asarray(wide[0][:, j]), np.linalg.solve(np.asarray(H[:, :, j]), np.asarray(r[:, j])), rtol=1e-9)
 
 
+def test_blocked_elastic_rows_equal_dense():
+    """ConeDims.blocks: the internal order groups each block's cones, and the elastic core's
+    _BlockedG (x-space nonzeros of each vehicle's rows, and the basis T) gives the same
+    G u, G^T y, Gram matrix and NT-scaled Gram as the dense (9, M) G T, on the SOCP
+    allocation and on its polyhedral form (random programs, random feasible s, z)."""
+    progs, _, _ = problems()
+    sub = jax.tree.map(lambda a: a[:20], progs)
+    poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, DIMS)[0])(sub)
+    pdims = rp.polyhedral_outer(lane(sub, 0), DIMS)[1]
+    assert len(pdims.blocks) == pdims.degree == 111
+    rng = np.random.default_rng(7)
+    for pr, dims in ((sub, DIMS), (poly, pdims)):
+        idims = socp._internal_dims(dims)
+        runs, nb = socp._block_runs(idims)
+        assert nb == 3 and sum(e - a for a, e, _ in runs) == idims.rows
+        if not idims.soc:  # linear rows sorted by vehicle: one run each
+            assert [b for _, _, b in runs] == [0, 1, 2]
+        pl = jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), pr)
+        el = jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), jax.vmap(rp.wrench_elimination)(pr.A, pr.b))
+        prog_i, el = socp._prepare(pl, dims, el)
+        # every row of G reads one vehicle: the declared blocks are where G is nonzero
+        G = np.asarray(prog_i.G)
+        row_blk = np.concatenate([np.full(e - a, b) for a, e, b in runs])
+        for b in range(3):
+            off = np.delete(G[row_blk == b], np.s_[3 * b : 3 * b + 3], axis=1)
+            assert np.all(off == 0.0)
+        blk = socp._elastic(prog_i, el, 1e6, idims)
+        dense = socp._elastic(prog_i, el, 1e6)
+        assert isinstance(blk.G, socp._BlockedG) and not isinstance(dense.G, socp._BlockedG)
+        lay = socp._layout_internal(idims)
+        L = pl.q.shape[-1]
+        u = jnp.asarray(rng.normal(size=(9, L)))
+        y = jnp.asarray(rng.normal(size=(idims.rows, L)))
+        e = socp._identity(lay, jnp.float64)
+        s = jnp.asarray(rng.normal(size=(idims.rows, L)))
+        z = jnp.asarray(rng.normal(size=(idims.rows, L)))
+        s = s + (1e-1 - jnp.min(socp._min_eig(s, lay), axis=0)) * e
+        z = z + (1e-1 - jnp.min(socp._min_eig(z, lay), axis=0)) * e
+        scal = socp._nt_scaling(s, z, lay)
+        for f in (lambda G: socp._cmv(G, u), lambda G: socp._cmtv(G, y), socp._cgram,
+                  lambda G: socp._cgram(socp._apply(scal, G, lay, True))):
+            a, b = np.asarray(f(blk.G)), np.asarray(f(dense.G))
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.max(np.abs(b)))
+        for f in ("P", "q", "h", "c0"):
+            np.testing.assert_array_equal(np.asarray(getattr(blk, f)), np.asarray(getattr(dense, f)))
+
+
+def test_blocks_do_not_change_the_solution():
+    """Solving with and without ConeDims.blocks: the same statuses; the same x on converged
+    lanes; on INFEASIBLE lanes the same elastic optimum (objective within 1e-9 relative
+    on all but degenerate lanes, whose least-squares optimum neither path pins down)."""
+    progs, _, _ = problems()
+    n = progs.q.shape[0]
+    idx = np.r_[0:100, n - N_INFEASIBLE:n]
+    p = jax.tree.map(lambda a: a[idx], progs)
+    st = socp.F64.replace(tol=1e-9, iterations=30)
+    poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, DIMS)[0])(p)
+    pdims = rp.polyhedral_outer(lane(p, 0), DIMS)[1]
+    rho = st.elastic_penalty
+    for pr, dims in ((p, DIMS), (poly, pdims)):
+        (xb, ib), (xd, idn) = [jax.jit(lambda q, d=d: socp.solve_batch(q, d, settings=st, chunk=8))(pr)
+                               for d in (dims, dims.replace(blocks=()))]
+        status = np.asarray(ib.status)
+        np.testing.assert_array_equal(status, np.asarray(idn.status))
+        conv = status == socp.Status.CONVERGED
+        # the polyhedral outer cones admit more thrust: most beyond-capacity lanes become feasible there
+        assert conv.sum() >= 90 and (status == socp.Status.INFEASIBLE).sum() >= (50 if dims.soc else 10)
+        np.testing.assert_allclose(np.asarray(xb)[conv], np.asarray(xd)[conv], rtol=1e-8, atol=1e-8)
+        fe = lambda q, x: 0.5 * x @ q.P @ x + q.q @ x + 0.5 * rho * np.sum((q.A @ x - q.b) ** 2)  # noqa: E731
+        rel = np.array([abs(fe(lane(pr, i), np.asarray(xb[i])) - fe(lane(pr, i), np.asarray(xd[i])))
+                        / abs(fe(lane(pr, i), np.asarray(xd[i]))) for i in np.flatnonzero(~conv)])
+        assert np.mean(rel <= 1e-9) >= 0.9 and np.max(rel) <= 1e-3, np.sort(rel)[-5:]
+
+
+def test_cone_dims_blocks_are_checked():
+    with pytest.raises(ValueError, match="one entry per cone"):
+        socp.ConeDims(n_lin=3, soc=(3,), blocks=(0, 1, 0))
+    with pytest.raises(ValueError, match="every block"):
+        socp.ConeDims(n_lin=2, blocks=(0, 2))
+
+
 def _positions(prog):
     return rp.positions_from_wrench_map(prog.A)
 

@@ -43,17 +43,19 @@ def _next_pow2(n):
     return 1 << max(0, int(n - 1).bit_length())
 
 
-def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert_tol,
-            p_ref, q_ref, c0_ref, g_ref, h_ref, a_ref, s_ref, z_ref, done_ref, steps_ref, cert_ref,
+def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert_tol, blocks,
+            p_ref, q_ref, c0_ref, g_ref, t_ref, h_ref, a_ref, s_ref, z_ref, done_ref, steps_ref, cert_ref,
             ao_ref, so_ref, zo_ref, doneo_ref, stepso_ref, certo_ref, rx_ref, rz_ref, gap_ref):
     dt = h_ref.dtype
     eps, tiny = float(jnp.finfo(dt).eps), float(jnp.finfo(dt).tiny)
-    G = [g_ref[pl.ds(j * Mp, Mp), :] for j in range(k)]  # k x (Mp, T)
+    kg = k if blocks is None else blocks[0]  # stored columns of G
+    G = [g_ref[pl.ds(j * Mp, Mp), :] for j in range(kg)]  # kg x (Mp, T)
     h = h_ref[...]
     P = [[p_ref[i * k + j] for j in range(k)] for i in range(k)]  # (T,)
     q = [q_ref[j] for j in range(k)]
     c0 = c0_ref[...]
-    valid = lax.broadcasted_iota(jnp.int32, h.shape, 0) < M  # (Mp, T)
+    row = lax.broadcasted_iota(jnp.int32, h.shape, 0)
+    valid = row < M  # (Mp, T)
     zero = jnp.zeros((), dt)
     rsum = lambda v: jnp.sum(v, axis=0)  # noqa: E731  (G-weighted terms vanish on padded rows)
     msum = lambda v: jnp.sum(jnp.where(valid, v, zero), axis=0)  # noqa: E731
@@ -62,9 +64,55 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
     amax_h = mmax(jnp.abs(h))
     amaxv = lambda vs: functools.reduce(jnp.maximum, [jnp.abs(v) for v in vs])  # noqa: E731
     dtol = tol if dual_tol is None else max(tol, dual_tol)
+    if blocks is not None:  # G = G_x T: G holds the kb nonzero columns of each row's block
+        kb, runs = blocks
+        Tm = [[t_ref[i * k + j] for j in range(k)] for i in range(len(runs) * kb)]  # (n, m) of (T,)
+        inb = [(row >= a) & (row < e) for a, e in runs]  # block b = rows [a, e)
 
-    def colmv(v):  # sum_j G_j v_j: (Mp, T)
-        return functools.reduce(jnp.add, [G[j] * v[j][None, :] for j in range(k)])
+    def xmv(v):  # x = T v
+        return [functools.reduce(jnp.add, [Tm[i][j] * v[j] for j in range(k)]) for i in range(len(Tm))]
+
+    def tmv(xs):  # T^T xs
+        return [functools.reduce(jnp.add, [Tm[i][j] * xs[i] for i in range(len(Tm))]) for j in range(k)]
+
+    def colmv(v):  # G v: (Mp, T)
+        if blocks is None:
+            return functools.reduce(jnp.add, [G[j] * v[j][None, :] for j in range(k)])
+        x = xmv(v)
+        return functools.reduce(jnp.add, [jnp.where(inb[b], functools.reduce(
+            jnp.add, [G[j] * x[b * kb + j][None, :] for j in range(kb)]), zero) for b in range(len(inb))])
+
+    def gtv(w):  # G^T w: k x (T,)
+        if blocks is None:
+            return [rsum(G[j] * w) for j in range(k)]
+        return tmv([rsum(jnp.where(inb[b], G[j] * w, zero)) for b in range(len(inb)) for j in range(kb)])
+
+    def gram(d):  # P + G^T diag(d) G, nested lists
+        H = [[None] * k for _ in range(k)]
+        if blocks is None:
+            for i in range(k):
+                for j in range(i + 1):
+                    H[i][j] = H[j][i] = P[i][j] + rsum(G[i] * G[j] * d)
+            return H
+        B = []  # per block, kb x kb
+        for b in range(len(inb)):
+            db = jnp.where(inb[b], d, zero)
+            Bb = [[None] * kb for _ in range(kb)]
+            for i in range(kb):
+                for j in range(i + 1):
+                    Bb[i][j] = Bb[j][i] = rsum(G[i] * G[j] * db)
+            B.append(Bb)
+        # (T^T B T)[u][w] = sum_b sum_i T[b i][u] BT_b[i][w], BT_b = B_b T_b
+        BT = [[[functools.reduce(jnp.add, [B[b][i][j] * Tm[b * kb + j][w] for j in range(kb)]) for w in range(k)]
+               for i in range(kb)] for b in range(len(inb))]
+        for u in range(k):
+            for w in range(u + 1):
+                acc = P[u][w]
+                for b in range(len(inb)):
+                    for i in range(kb):
+                        acc = acc + Tm[b * kb + i][u] * BT[b][i][w]
+                H[u][w] = H[w][u] = acc
+        return H
 
     def sums(a, s, z):
         Ga = colmv(a)
@@ -72,15 +120,12 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
         isv = 1.0 / s
         d = z * isv
         t_aff = d * rz - z
-        Gz = [rsum(G[j] * z) for j in range(k)]
-        H = [[None] * k for _ in range(k)]
-        for i in range(k):
-            for j in range(i + 1):
-                H[i][j] = H[j][i] = P[i][j] + rsum(G[i] * G[j] * d)
+        Gz = gtv(z)
+        H = gram(d)
         Pa = [functools.reduce(jnp.add, [P[i][j] * a[j] for j in range(k)]) for i in range(k)]
         rx = [Pa[i] + q[i] + Gz[i] for i in range(k)]
-        return dict(rz=rz, isv=isv, d=d, H=H, gap=msum(s * z), Gt=[rsum(G[j] * t_aff) for j in range(k)],
-                    Gis=[rsum(G[j] * isv) for j in range(k)], rx=rx, Pa=Pa, Gz=Gz,
+        return dict(rz=rz, isv=isv, d=d, H=H, gap=msum(s * z), Gt=gtv(t_aff),
+                    Gis=gtv(isv), rx=rx, Pa=Pa, Gz=Gz,
                     amax_rz=mmax(jnp.abs(rz)), amax_Ga=mmax(jnp.abs(Ga)), amax_s=mmax(jnp.abs(s)))
 
     def converged(a, st, loose=False):
@@ -102,8 +147,8 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
         def solve(rhs):
             da = unrolled.chol_solve(fac, rhs)
             if refine:
-                u = d * colmv(da)
-                r = [rhs[i] - functools.reduce(jnp.add, [P[i][j] * da[j] for j in range(k)]) - rsum(G[i] * u)
+                Gu = gtv(d * colmv(da))
+                r = [rhs[i] - functools.reduce(jnp.add, [P[i][j] * da[j] for j in range(k)]) - Gu[i]
                      for i in range(k)]
                 dd = unrolled.chol_solve(fac, r)
                 da = [da[i] + dd[i] for i in range(k)]
@@ -120,7 +165,8 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
         mu_aff = msum((s + alpha[None, :] * ds_a) * (z + alpha[None, :] * dz_a)) / degree
         sg = jnp.clip(mu_aff / mu, 0.0, 1.0)
         smu = sg * sg * sg * mu
-        rhs = [rhs_aff[i] + rsum(G[i] * dsdz) - smu * st["Gis"][i] for i in range(k)]
+        Gd = gtv(dsdz)
+        rhs = [rhs_aff[i] + Gd[i] - smu * st["Gis"][i] for i in range(k)]
         da, ds = solve(rhs)
         dz = -d * ds - z - dsdz + smu[None, :] * isv
         alpha = jnp.minimum(1.0, step_fraction * max_step(ds, dz))
@@ -169,16 +215,21 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
 
 
 def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual_tol, step_fraction, refine,
-        cert_tol, lanes=16, warps=4, interpret=None):
+        cert_tol, lanes=16, warps=4, interpret=None, basis=None, runs=None):
     """The iterations of ``socp._run_lin`` on lane-last data, one kernel call.
 
     Args (L lanes, k unknowns, M rows): P (k, k, L), q (k, L), c0 (L,), G (k, M, L)
     (column-major), h (M, L), iterate a (k, L), s, z (M, L) with s, z > 0,
     done (L,) bool, steps (L,) int32, cert (L,) bool (see socp._certified).
+    Blocked G (socp._BlockedG, the elastic phase with ConeDims.blocks): G is then
+    (kb, M, L), the nonzero x-space columns of each row, basis (n, k, L) the basis T
+    (constraint matrix G_x T) and runs ((start, stop), ...) the rows of block b,
+    in block order, each block reading x[b kb : (b + 1) kb].
     Returns (a, s, z, done, steps, cert, amax |r_x|, amax |r_z|, s^T z) at exit.
     interpret: None = the interpreter unless the default backend is a GPU.
     """
-    k, M, L = G.shape
+    kg, M, L = G.shape
+    k = kg if basis is None else basis.shape[1]
     dt = h.dtype
     Mp = _next_pow2(max(M, 16))
     T = int(lanes)
@@ -200,22 +251,23 @@ def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual
         widths[-2] = (0, Mp - M)
         return jnp.pad(x, widths, constant_values=fill)
 
-    Gp = lanes_pad(rows_pad(G, 0.0)).reshape(k * Mp, Lp)
+    Gp = lanes_pad(rows_pad(G, 0.0)).reshape(kg * Mp, Lp)
+    Tp = lanes_pad(jnp.zeros((1, L), dt) if basis is None else basis.reshape(-1, L))
     hp = lanes_pad(rows_pad(h, 1.0))
     sp = lanes_pad(rows_pad(s, 1.0))
     zp = lanes_pad(rows_pad(z, 0.0))
-    args = (lanes_pad(P.reshape(k * k, L)), lanes_pad(q), lanes_pad(c0), Gp, hp, lanes_pad(a), sp, zp,
+    args = (lanes_pad(P.reshape(k * k, L)), lanes_pad(q), lanes_pad(c0), Gp, Tp, hp, lanes_pad(a), sp, zp,
             lanes_pad(done.astype(jnp.int32), 1), lanes_pad(steps.astype(jnp.int32)), lanes_pad(cert.astype(jnp.int32), 0))
     col = lambda r: pl.BlockSpec((r, T), lambda i: (0, i))  # noqa: E731
     vec = pl.BlockSpec((T,), lambda i: (i,))
-    in_specs = [col(k * k), col(k), vec, col(k * Mp), col(Mp), col(k), col(Mp), col(Mp), vec, vec, vec]
+    in_specs = [col(k * k), col(k), vec, col(kg * Mp), col(Tp.shape[0]), col(Mp), col(k), col(Mp), col(Mp), vec, vec, vec]
     out_specs = [col(k), col(Mp), col(Mp), vec, vec, vec, vec, vec, vec]
     sd = jax.ShapeDtypeStruct
     out_shape = [sd((k, Lp), dt), sd((Mp, Lp), dt), sd((Mp, Lp), dt), sd((Lp,), jnp.int32), sd((Lp,), jnp.int32),
                  sd((Lp,), jnp.int32), sd((Lp,), dt), sd((Lp,), dt), sd((Lp,), dt)]
     kern = functools.partial(_kernel, k, M, Mp, int(n_iter), float(degree), float(tol),
                              None if dual_tol is None else float(dual_tol), float(step_fraction), bool(refine),
-                             float(cert_tol))
+                             float(cert_tol), None if basis is None else (kg, tuple((int(a), int(e)) for a, e in runs)))
     extra = {} if interpret else dict(compiler_params=pltr.CompilerParams(num_warps=warps, num_stages=1))
     out = pl.pallas_call(kern, grid=(Lp // T,), in_specs=in_specs, out_specs=out_specs, out_shape=out_shape,
                          interpret=interpret, **extra)(*args)

@@ -59,7 +59,9 @@ def default_limits(dtype=jnp.float64) -> Limits:
 
 
 def allocation_dims(n: int = 3) -> ConeDims:
-    return ConeDims(n_lin=5 * n, soc=(4,) * (2 * n) + (3,) * (2 * n))
+    """Cone sizes of :func:`allocation_program`; blocks: every cone reads one vehicle's force."""
+    per_vehicle = tuple(i for i in range(n) for _ in range(5)) + 2 * tuple(i for i in range(n) for _ in range(2))
+    return ConeDims(n_lin=5 * n, soc=(4,) * (2 * n) + (3,) * (2 * n), blocks=per_vehicle)
 
 
 def skew(r):
@@ -273,9 +275,12 @@ def polyhedral_outer(prog: ConeProgram, dims: ConeDims, facets: int = 8):
     ang = 2 * np.pi * np.arange(facets) / facets
     dirs = {3: np.stack([np.cos(ang), np.sin(ang)], 1), 4: np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) / np.sqrt(3)}
     Gs, hs = [prog.G[: dims.n_lin]], [prog.h[: dims.n_lin]]
-    for o, d in _cone_slices(dims):
+    blocks = list(dims.blocks[: dims.n_lin])
+    for j, (o, d) in enumerate(_cone_slices(dims)):
         C = jnp.asarray(dirs[d], dt)
         Gs.append(prog.G[o] - C @ prog.G[o + 1 : o + d])
         hs.append(prog.h[o] - C @ prog.h[o + 1 : o + d])
+        if dims.blocks:
+            blocks += [dims.blocks[dims.n_lin + j]] * C.shape[0]
     G, h = jnp.concatenate(Gs), jnp.concatenate(hs)
-    return prog.replace(G=G, h=h), ConeDims(n_lin=G.shape[0], soc=())
+    return prog.replace(G=G, h=h), ConeDims(n_lin=G.shape[0], soc=(), blocks=tuple(blocks))

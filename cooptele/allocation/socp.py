@@ -82,10 +82,27 @@ class Status(enum.IntEnum):
 
 @pytree_dataclass
 class ConeDims:
-    """K = R+^{n_lin} x Q^{soc[0]} x ... ; slack rows in that order."""
+    """K = R+^{n_lin} x Q^{soc[0]} x ... ; slack rows in that order.
+
+    blocks (optional): the variable block each cone reads, one entry per cone (the
+    n_lin linear rows first, then the SOCs), values 0 .. nb - 1; the n variables form
+    nb equal contiguous blocks. Declares that G is block-structured: every row of a
+    cone reads only its block's variables (the allocation: each constraint reads one
+    vehicle's force). The elastic phase then works with the nonzero columns only
+    (see ``_BlockedG``); entries of G outside a row's block are IGNORED there, so
+    declare blocks only when they are zero. Empty: no structure declared.
+    """
 
     n_lin: int = static_field()
     soc: tuple[int, ...] = static_field(default=())
+    blocks: tuple[int, ...] = static_field(default=())
+
+    def __post_init__(self):
+        if self.blocks:
+            if len(self.blocks) != self.degree:
+                raise ValueError(f"ConeDims.blocks needs one entry per cone ({self.degree}), got {len(self.blocks)}")
+            if sorted(set(self.blocks)) != list(range(max(self.blocks) + 1)):
+                raise ValueError(f"ConeDims.blocks must use every block 0 .. nb - 1, got {sorted(set(self.blocks))}")
 
     @property
     def rows(self) -> int:
@@ -276,15 +293,26 @@ def _unrolled(k, lanes):
     return k <= _UNROLL or (k <= _UNROLL_WIDE and lanes >= _WIDE_LANES)
 
 
+def _cone_order(dims: ConeDims):
+    """Internal order of the cones: linear rows, then SOCs grouped by dim (first-seen
+    order); within each, stably sorted by variable block when blocks are declared."""
+    blk = dims.blocks or (0,) * dims.degree
+    lin = sorted(range(dims.n_lin), key=lambda i: blk[i])
+    socs = []
+    for d in sorted(set(dims.soc), key=dims.soc.index):
+        idx = [i for i, di in enumerate(dims.soc) if di == d]
+        socs.append((d, sorted(idx, key=lambda i: blk[dims.n_lin + i])))
+    return lin, socs
+
+
 @functools.lru_cache(maxsize=None)
 def _layout(dims: ConeDims):
     """(perm or None, n_lin, ((d, k), ...)): internal slack order lin | SOCs grouped by dim."""
     offs = np.cumsum((dims.n_lin,) + dims.soc)
-    order = sorted(set(dims.soc), key=dims.soc.index)
-    perm = list(range(dims.n_lin))
+    lin, socs = _cone_order(dims)
+    perm = list(lin)
     groups = []
-    for d in order:
-        idx = [i for i, di in enumerate(dims.soc) if di == d]
+    for d, idx in socs:
         for c in range(d):  # component-major: row c * k + j is component c of cone j
             perm += [int(offs[i]) + c for i in idx]
         groups.append((d, len(idx)))
@@ -297,7 +325,29 @@ def _layout(dims: ConeDims):
 @functools.lru_cache(maxsize=None)
 def _internal_dims(dims: ConeDims) -> ConeDims:
     _, n_lin, groups = _layout(dims)
-    return ConeDims(n_lin=n_lin, soc=tuple(d for d, k in groups for _ in range(k)))
+    lin, socs = _cone_order(dims)
+    blocks = ()
+    if dims.blocks:
+        blocks = tuple(dims.blocks[i] for i in lin) + tuple(dims.blocks[dims.n_lin + i] for _, idx in socs for i in idx)
+    return ConeDims(n_lin=n_lin, soc=tuple(d for d, k in groups for _ in range(k)), blocks=blocks)
+
+
+@functools.lru_cache(maxsize=None)
+def _block_runs(dims: ConeDims):
+    """Internal dims with blocks: ((start, stop, block), ...) maximal row runs of one block."""
+    lin_blk = list(dims.blocks[: dims.n_lin])
+    rows, o = lin_blk, dims.n_lin
+    _, _, groups = _layout(dims)
+    for d, k in groups:
+        cb = dims.blocks[o : o + k]
+        rows = rows + [b for _ in range(d) for b in cb]  # component-major
+        o += k
+    runs, start = [], 0
+    for r in range(1, len(rows) + 1):
+        if r == len(rows) or rows[r] != rows[start]:
+            runs.append((start, r, int(rows[start])))
+            start = r
+    return tuple(runs), max(dims.blocks) + 1
 
 
 def _layout_internal(dims: ConeDims):
@@ -421,6 +471,8 @@ def _nt_scaling(s, z, lay) -> Scaling:
 
 def _apply(scal: Scaling, u, lay, inverse: bool):
     """W u or W^{-1} u for u (M, L); a column-major matrix (c, M, L) column by column."""
+    if isinstance(u, _BlockedG):  # each cone lies in one block: scale the nonzero columns
+        return u.replace(Gx=_apply(scal, u.Gx, lay, inverse))
     if u.ndim == 3:
         c, M, L = u.shape
         if _unrolled(c, L):
@@ -529,20 +581,80 @@ def _mm(X, Y):
     return functools.reduce(jnp.add, [X[:, t, None] * Y[None, t] for t in range(X.shape[1])])
 
 
+@pytree_dataclass
+class _BlockedG:
+    """A constraint matrix G_u = G T whose x-space G is block-structured (ConeDims.blocks).
+
+    Gx (kb, M, L): row r's kb nonzero coefficients, which read x[b kb : (b + 1) kb] for
+    the block b of r's run; T (n, m, L): the basis, x = T u. Row work is kb per row
+    (3 for a vehicle's force) instead of m (9 in the elastic phase); the m x m
+    products go through T once per use. runs: ((start, stop, block), ...) covering
+    the M rows in order (static)."""
+
+    Gx: jax.Array
+    T: jax.Array
+    runs: tuple = static_field()
+    nb: int = static_field()
+
+    @property
+    def shape(self):
+        return (self.T.shape[1],) + self.Gx.shape[1:]
+
+    def x_rows(self, x):
+        """(M, L): sum_j Gx[j, r] x[b(r) kb + j]."""
+        kb = self.Gx.shape[0]
+        return jnp.concatenate([functools.reduce(jnp.add, [self.Gx[j, a:e] * x[b * kb + j] for j in range(kb)])
+                                for a, e, b in self.runs], axis=0)
+
+    def x_sums(self, y):
+        """(n, L): G_x^T y, block by block."""
+        kb = self.Gx.shape[0]
+        out = [[None] * kb for _ in range(self.nb)]
+        for a, e, b in self.runs:
+            for j in range(kb):
+                v = jnp.sum(self.Gx[j, a:e] * y[a:e], axis=0)
+                out[b][j] = v if out[b][j] is None else out[b][j] + v
+        return jnp.stack([v for blk in out for v in blk])
+
+
 def _cmv(Gc, a):
     """Column-major (c, r, L) matrix times (c, L) -> (r, L)."""
+    if isinstance(Gc, _BlockedG):
+        return Gc.x_rows(_mv(Gc.T, a))
     return jnp.sum(Gc * a[:, None], axis=0)
 
 
 def _cmtv(Gc, y):
     """Column-major (c, r, L) matrix, transposed, times (r, L) -> (c, L)."""
+    if isinstance(Gc, _BlockedG):
+        return _mtv(Gc.T, Gc.x_sums(y))
     if not _unrolled(Gc.shape[0], Gc.shape[-1]):
         return jnp.sum(Gc * y[None], axis=1)
     return jnp.stack([jnp.sum(col * y, axis=0) for col in Gc])
 
 
+def _blocked_gram(B: _BlockedG):
+    """T^T blockdiag(Gx_b^T Gx_b) T -> (m, m, L): kb (kb + 1) / 2 products per row."""
+    Gx, kb = B.Gx, B.Gx.shape[0]
+    acc = [{} for _ in range(B.nb)]
+    for a, e, b in B.runs:
+        for i in range(kb):
+            for j in range(i + 1):
+                v = jnp.sum(Gx[i, a:e] * Gx[j, a:e], axis=0)
+                acc[b][i, j] = v + acc[b][i, j] if (i, j) in acc[b] else v
+    H = None
+    for b in range(B.nb):
+        Hb = jnp.stack([jnp.stack([acc[b][max(i, j), min(i, j)] for j in range(kb)]) for i in range(kb)])
+        Tb = B.T[b * kb : (b + 1) * kb]
+        term = _mm(_t(Tb), _mm(Hb, Tb))
+        H = term if H is None else H + term
+    return H
+
+
 def _cgram(Gc):
     """G^T G of a column-major (c, r, L) matrix -> (c, c, L)."""
+    if isinstance(Gc, _BlockedG):
+        return _blocked_gram(Gc)
     c = Gc.shape[0]
     if not _unrolled(c, Gc.shape[-1]):
         return jnp.einsum("irl,jrl->ijl", Gc, Gc)
@@ -880,15 +992,22 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
     early_exit: a while_loop that also stops once every lane is done (for
     compacted buffers, outside vmap; same per-lane arithmetic)."""
 
+    dense = not isinstance(core.G, _BlockedG)
     if kappa is None and pallas_qp.supported(settings, lay):
+        if dense:
+            G, blk = core.G, {}
+        else:  # linear rows sorted by block: one run per block, in block order
+            assert [b for _, _, b in core.G.runs] == list(range(core.G.nb)), core.G.runs
+            G, blk = core.G.Gx, dict(basis=core.G.T, runs=tuple((a, e) for a, e, _ in core.G.runs))
         out = pallas_qp.run(
-            core.P, core.q, core.c0, core.G, core.h, it.a, it.s, it.z, it.done, it.steps, it.cert, degree=degree,
+            core.P, core.q, core.c0, G, core.h, it.a, it.s, it.z, it.done, it.steps, it.cert, degree=degree,
             n_iter=n_iter, tol=settings.tol, dual_tol=settings.dual_tol, step_fraction=settings.step_fraction,
-            refine=refine, cert_tol=settings.certificate_tol, lanes=settings.kernel_lanes, warps=settings.kernel_warps)
+            refine=refine, cert_tol=settings.certificate_tol, lanes=settings.kernel_lanes, warps=settings.kernel_warps,
+            **blk)
         a, s, z, done, steps, cert, rx, rz, gap = out
         # The kernel returns max |r_x|, max |r_z| per lane; as (1, L) rows they read as the residuals.
         return _Iterate(a=a, s=s, z=z, done=done, steps=steps, cert=cert), (rx[None], rz[None], gap)
-    if kappa is None and not lay[2] and settings.fused_linear:
+    if kappa is None and dense and not lay[2] and settings.fused_linear:
         return _run_lin(core, it, degree, settings, n_iter, refine, early_exit)
 
     def body(it):
@@ -1009,16 +1128,29 @@ def _elastic_basis(elim: Elimination, rho):
     return jnp.concatenate([elim.N, elim.R / float(np.sqrt(rho))], axis=1)
 
 
-def _elastic(prog: ConeProgram, elim: Elimination, rho) -> _Core:
-    """The reduced elastic problem: rho/2 |A x - b|^2 = 0.5 |y'|^2."""
+def _elastic(prog: ConeProgram, elim: Elimination, rho, dims: ConeDims | None = None) -> _Core:
+    """The reduced elastic problem: rho/2 |A x - b|^2 = 0.5 |y'|^2.
+
+    dims (internal) with blocks: G is kept as a :class:`_BlockedG` (x-space nonzeros
+    and the basis T) instead of the dense (n, M) G T; same problem, less row work."""
     T = _elastic_basis(elim, rho)
     nz, p = elim.N.shape[1], elim.R.shape[1]
     pen = np.diag(np.concatenate([np.zeros(nz), np.ones(p)]))[:, :, None]
+    if dims is not None and dims.blocks:
+        runs, nb = _block_runs(dims)
+        n = prog.G.shape[1]
+        if n % nb:
+            raise ValueError(f"ConeDims.blocks: {nb} blocks do not divide the {n} variables")
+        kb = n // nb
+        Gx = jnp.concatenate([prog.G[a:e, b * kb : (b + 1) * kb] for a, e, b in runs], axis=0)  # (M, kb, L)
+        G = _BlockedG(Gx=_t(Gx), T=T, runs=runs, nb=nb)
+    else:
+        G = _t(_mm(prog.G, T))
     return _Core(
         c0=_objective(prog, elim.x_p),
         P=_mm(_t(T), _mm(prog.P, T)) + jnp.asarray(pen, prog.q.dtype),
         q=_mtv(T, _mv(prog.P, elim.x_p) + prog.q),
-        G=_t(_mm(prog.G, T)),
+        G=G,
         h=prog.h - _mv(prog.G, elim.x_p),
     )
 
@@ -1100,15 +1232,17 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None)
     return sol, elim
 
 
-def _phase2(prog, elim, sol1, lay, degree, settings, active=None):
+def _phase2(prog, elim, sol1, dims, settings, active=None):
     """Elastic re-solve of lanes the main phase left unconverged (converged lanes kept).
 
-    active: lanes to solve (the others start done); with it the loop exits early."""
-    core = _elastic(prog, elim, settings.elastic_penalty)
+    dims: internal ConeDims (with blocks, the blocked elastic core). active: lanes to
+    solve (the others start done); with it the loop exits early."""
+    lay, degree = _layout_internal(dims), dims.degree
+    run_st = settings if settings.kernel_elastic else settings.replace(kernel="xla")  # see kernel_elastic
+    core = _elastic(prog, elim, settings.elastic_penalty, dims)
     it = _cold_start(core, lay)
     if active is not None:
         it = it.replace(done=~active | (sol1.status == Status.CONVERGED))
-    run_st = settings if settings.kernel_elastic else settings.replace(kernel="xla")  # see kernel_elastic
     it, (rx, rz, gap) = _run(core, it, lay, degree, run_st, settings.elastic_iterations, refine=True,
                              early_exit=active is not None)
     x = elim.x_p + _mv(_elastic_basis(elim, settings.elastic_penalty), it.a)
@@ -1170,19 +1304,19 @@ def _forward_elim(prog, elim, x0, dims, settings, chunk=None, buffer=None, orig_
         def elastic_bm(c, s1, active):
             e, p = c
             p = _prepare(jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), p), orig_dims, e)[0]
-            return _phase2(p, e, s1, lay, deg, settings, active)
+            return _phase2(p, e, s1, dims, settings, active)
 
         return _on_lanes(elastic_bm, elim, sol, sol.status != Status.CONVERGED, ecap, const_lanes_first=prog), elim
     if cap:
 
         def elastic(pe, s1, active):
-            return _phase2(pe[0], pe[1], s1, lay, deg, settings, active)
+            return _phase2(pe[0], pe[1], s1, dims, settings, active)
 
         return _on_lanes(elastic, (prog, elim), sol, sol.status != Status.CONVERGED, ecap), elim
     sol = lax.cond(
         jnp.all(sol.status == Status.CONVERGED),
         lambda s: s,
-        lambda s: _phase2(prog, elim, s, lay, deg, settings),
+        lambda s: _phase2(prog, elim, s, dims, settings),
         sol,
     )
     return sol, elim
