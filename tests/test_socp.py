@@ -178,7 +178,8 @@ def test_blocked_elastic_rows_equal_dense():
 def test_blocks_do_not_change_the_solution():
     """Solving with and without ConeDims.blocks: the same statuses; the same x on converged
     lanes; on INFEASIBLE lanes the same elastic optimum (objective within 1e-9 relative
-    on all but degenerate lanes, whose least-squares optimum neither path pins down)."""
+    on all but degenerate lanes, whose least-squares optimum neither path pins down).
+    (The SOCP's re-solve keeps the dense core, socp._phase2; there only the row order differs.)"""
     progs, _, _ = problems()
     n = progs.q.shape[0]
     idx = np.r_[0:100, n - N_INFEASIBLE:n]

@@ -1235,11 +1235,13 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None)
 def _phase2(prog, elim, sol1, dims, settings, active=None):
     """Elastic re-solve of lanes the main phase left unconverged (converged lanes kept).
 
-    dims: internal ConeDims (with blocks, the blocked elastic core). active: lanes to
-    solve (the others start done); with it the loop exits early."""
+    dims: internal ConeDims; with blocks and linear cones only, the blocked elastic core
+    (with second-order cones the rows of a vehicle form many short runs, and on the
+    CPU the dense core measured faster: docs/performance.md, session 7). active: lanes
+    to solve (the others start done); with it the loop exits early."""
     lay, degree = _layout_internal(dims), dims.degree
     run_st = settings if settings.kernel_elastic else settings.replace(kernel="xla")  # see kernel_elastic
-    core = _elastic(prog, elim, settings.elastic_penalty, dims)
+    core = _elastic(prog, elim, settings.elastic_penalty, None if lay[2] else dims)
     it = _cold_start(core, lay)
     if active is not None:
         it = it.replace(done=~active | (sol1.status == Status.CONVERGED))
