@@ -10,8 +10,9 @@
 #   bash experiments/gpu_session.sh E   # the kernel in float64 at tol 1e-5 with qpax, batches 8192 and 65536
 #   bash experiments/gpu_session.sh F   # session 7: the blocked elastic phase (ConeDims.blocks) against the dense
 #                                       # one, float32, batch 65536: kernel main phase + XLA elastic (the default),
-#                                       # the XLA path, qpax, in one run; then the elastic phase in the kernel
-#                                       # (blocked) in a second run (~8 min in all)
+#                                       # the XLA path, qpax, in one run; before it, the elastic phase in the
+#                                       # kernel (blocked) in a run of its own (~7 min in all)
+#   bash experiments/gpu_session.sh G   # the same in one process (no dense rows; ~5 min)
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
@@ -51,12 +52,17 @@ elif [ "$stage" = E ]; then  # not yet run: float64 at qpax's tolerance with the
   run 500 python3 experiments/bench_allocation.py --precision f64 --tol 1e-5 --batches 8192 65536 --repeats 3 --skip clarabel jaxopt_osqp socp \
       --kernel pallas --kernel-lanes 8 --kernel-warps 2 --out "$OUT/bench_allocation_gpu_f64_tol1e-5_pallas.json"
 elif [ "$stage" = F ]; then
-  run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 5 --interleave \
-      --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin --blocks on off \
-      --out "$OUT/bench_allocation_gpu_f32_blocks_65536.json"
-  run 270 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 5 --interleave \
+  run 220 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --kernel-elastic on \
       --blocks on --out "$OUT/bench_allocation_gpu_f32_kernel_elastic_blocked_65536.json"
+  run 220 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin --blocks on off \
+      --out "$OUT/bench_allocation_gpu_f32_blocks_65536.json"
+elif [ "$stage" = G ]; then  # stage F in one process, for a short lease: kernel main phase with the XLA elastic
+  # phase (the default) and with the blocked elastic kernel (_kel), the XLA path and qpax in the same run
+  run 330 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
+      --kernel-elastic off on --blocks on --out "$OUT/bench_allocation_gpu_f32_kernel_65536.json"
 else
   run 560 python3 experiments/bench_closed_loop.py --mode mission --config configs/mission.yaml --precision float32 \
       --batches 10000 --duration 30 --repeats 1 --baseline-samples 32 --out "$OUT/bench_closed_loop_gpu_mission.json"

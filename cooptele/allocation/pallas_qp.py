@@ -23,7 +23,10 @@ uses the solution and not the iterations. Measured on one H100 (float32, batch
 65536, 111 rows; docs/performance.md, "The fused QP kernel"): the main phase
 (3 unknowns) at 12-14.5 M solves/s, 2.0-2.4x the XLA path; the elastic phase
 (9 unknowns) slower than XLA and about 110 s to compile, so socp runs it only
-with ``SolverSettings.kernel_elastic``.
+with ``SolverSettings.kernel_elastic``. Since then the elastic phase of a program
+with ``ConeDims.blocks`` (the allocation: each row reads one vehicle) passes its
+rows blocked: 3 stored coefficients per row and the 9 x 9 basis T (``basis``,
+``runs`` of :func:`run`), a third of the per-lane data of the dense 9-column rows.
 """
 
 from __future__ import annotations
