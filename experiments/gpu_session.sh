@@ -13,6 +13,7 @@
 #                                       # the XLA path, qpax, in one run; before it, the elastic phase in the
 #                                       # kernel (blocked) in a run of its own (~7 min in all)
 #   bash experiments/gpu_session.sh G   # the same in one process (no dense rows; ~5 min)
+#   bash experiments/gpu_session.sh H   # G without the XLA path (qpax the baseline; ~4 min)
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
@@ -62,6 +63,10 @@ elif [ "$stage" = G ]; then  # stage F in one process, for a short lease: kernel
   # phase (the default) and with the blocked elastic kernel (_kel), the XLA path and qpax in the same run
   run 330 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
+      --kernel-elastic off on --blocks on --out "$OUT/bench_allocation_gpu_f32_kernel_65536.json"
+elif [ "$stage" = H ]; then  # G without the XLA twin, for the last minutes of a lease
+  run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 \
       --kernel-elastic off on --blocks on --out "$OUT/bench_allocation_gpu_f32_kernel_65536.json"
 else
   run 560 python3 experiments/bench_closed_loop.py --mode mission --config configs/mission.yaml --precision float32 \
