@@ -596,10 +596,6 @@ class _BlockedG:
     runs: tuple = static_field()
     nb: int = static_field()
 
-    @property
-    def shape(self):
-        return (self.T.shape[1],) + self.Gx.shape[1:]
-
     def x_rows(self, x):
         """(M, L): sum_j Gx[j, r] x[b(r) kb + j]."""
         kb = self.Gx.shape[0]
