@@ -176,10 +176,11 @@ def test_blocked_elastic_rows_equal_dense():
 
 
 def test_blocks_do_not_change_the_solution():
-    """Solving with and without ConeDims.blocks: the same statuses; the same x on converged
-    lanes; on INFEASIBLE lanes the same elastic optimum (objective within 1e-9 relative
-    on all but degenerate lanes, whose least-squares optimum neither path pins down).
-    (The SOCP's re-solve keeps the dense core, socp._phase2; there only the row order differs.)"""
+    """Polyhedral problems solved with and without ConeDims.blocks (rows re-ordered by
+    vehicle, the blocked elastic core) against without (dense core): the same statuses,
+    the same x on converged lanes, and on INFEASIBLE lanes the same elastic optimum
+    (objective within 1e-9 relative). (The SOCP's re-solve keeps the dense core and
+    allocation_dims' rows are already vehicle-major, so there nothing differs.)"""
     progs, _, _ = problems()
     n = progs.q.shape[0]
     idx = np.r_[0:100, n - N_INFEASIBLE:n]
@@ -187,20 +188,20 @@ def test_blocks_do_not_change_the_solution():
     st = socp.F64.replace(tol=1e-9, iterations=30)
     poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, DIMS)[0])(p)
     pdims = rp.polyhedral_outer(lane(p, 0), DIMS)[1]
+    assert socp._layout(pdims)[0] is not None  # the blocks do re-order these rows
     rho = st.elastic_penalty
-    for pr, dims in ((p, DIMS), (poly, pdims)):
-        (xb, ib), (xd, idn) = [jax.jit(lambda q, d=d: socp.solve_batch(q, d, settings=st, chunk=8))(pr)
-                               for d in (dims, dims.replace(blocks=()))]
-        status = np.asarray(ib.status)
-        np.testing.assert_array_equal(status, np.asarray(idn.status))
-        conv = status == socp.Status.CONVERGED
-        # the polyhedral outer cones admit more thrust: most beyond-capacity lanes become feasible there
-        assert conv.sum() >= 90 and (status == socp.Status.INFEASIBLE).sum() >= (50 if dims.soc else 10)
-        np.testing.assert_allclose(np.asarray(xb)[conv], np.asarray(xd)[conv], rtol=1e-8, atol=1e-8)
-        fe = lambda q, x: 0.5 * x @ q.P @ x + q.q @ x + 0.5 * rho * np.sum((q.A @ x - q.b) ** 2)  # noqa: E731
-        rel = np.array([abs(fe(lane(pr, i), np.asarray(xb[i])) - fe(lane(pr, i), np.asarray(xd[i])))
-                        / abs(fe(lane(pr, i), np.asarray(xd[i]))) for i in np.flatnonzero(~conv)])
-        assert np.mean(rel <= 1e-9) >= 0.9 and np.max(rel) <= 1e-3, np.sort(rel)[-5:]
+    (xb, ib), (xd, idn) = [jax.jit(lambda q, d=d: socp.solve_batch(q, d, settings=st, chunk=8))(poly)
+                           for d in (pdims, pdims.replace(blocks=()))]
+    status = np.asarray(ib.status)
+    np.testing.assert_array_equal(status, np.asarray(idn.status))
+    conv = status == socp.Status.CONVERGED
+    # the polyhedral outer cones admit more thrust: most beyond-capacity lanes become feasible there
+    assert conv.sum() >= 90 and (status == socp.Status.INFEASIBLE).sum() >= 10
+    np.testing.assert_allclose(np.asarray(xb)[conv], np.asarray(xd)[conv], rtol=1e-8, atol=1e-8)
+    fe = lambda q, x: 0.5 * x @ q.P @ x + q.q @ x + 0.5 * rho * np.sum((q.A @ x - q.b) ** 2)  # noqa: E731
+    rel = np.array([abs(fe(lane(poly, i), np.asarray(xb[i])) - fe(lane(poly, i), np.asarray(xd[i])))
+                    / abs(fe(lane(poly, i), np.asarray(xd[i]))) for i in np.flatnonzero(~conv)])
+    assert np.max(rel) <= 1e-9, np.sort(rel)[-5:]
 
 
 def test_cone_dims_blocks_are_checked():
@@ -403,8 +404,8 @@ def test_pallas_kernel_equals_xla_path():
     """kernel="pallas" (the fused QP kernel of pallas_qp, here in Pallas' interpreter) on
     polyhedral problems: the same statuses, solutions and SolverInfo as the XLA path, on
     feasible, planted-active and infeasible lanes (37 lanes: tiles of 16 padded), both
-    phases (main k = 3, elastic k = 9 with kernel_elastic; the default, main phase only,
-    too); jax.vmap(solve) reaches the kernel too; its gradient equals the XLA path's on
+    phases (main k = 3, elastic k = 9 with kernel_elastic, blocked rows and dense ones;
+    the default, main phase only, too); jax.vmap(solve) reaches the kernel too; its gradient equals the XLA path's on
     converged lanes."""
     progs, _, _ = problems()
     n = progs.q.shape[0]
@@ -421,6 +422,10 @@ def test_pallas_kernel_equals_xla_path():
     xm, im = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=sp.replace(kernel_elastic=False)))(poly)
     np.testing.assert_array_equal(np.asarray(im.status), status)
     np.testing.assert_allclose(np.asarray(xm), np.asarray(xa), rtol=1e-5, atol=1e-5)
+    # the elastic kernel with dense 9-column rows (no blocks declared) too
+    xdk, idk = jax.jit(lambda p: socp.solve_batch(p, pdims.replace(blocks=()), settings=sp))(poly)
+    np.testing.assert_array_equal(np.asarray(idk.status), status)
+    np.testing.assert_allclose(np.asarray(xdk), np.asarray(xa), rtol=1e-5, atol=1e-5)
     np.testing.assert_array_equal(np.asarray(ib.status), status)
     assert set(status) >= {socp.Status.CONVERGED, socp.Status.INFEASIBLE}
     conv = status == socp.Status.CONVERGED
