@@ -107,11 +107,11 @@ def main(argv=None):
     ap.add_argument("--kernel-warps", type=int, default=4)
     ap.add_argument("--kernel-elastic", choices=["off", "on"], nargs="+", default=["off"],
                     help="with --kernel pallas: the elastic phase in the kernel too (socp kernel_elastic); several: "
-                         "one run each, 'on' after the first with the suffix _kel")
+                         "one run each, the first under the plain names, a later 'on' with the suffix _kel ('off': _nokel)")
     ap.add_argument("--blocks", choices=["on", "off"], nargs="+", default=["on"],
                     help="ours: ConeDims.blocks declared (on: the elastic phase works on each row's vehicle, "
-                         "socp._BlockedG) or not (off: dense 9-column elastic rows); several: 'off' after the "
-                         "first with the suffix _dense")
+                         "socp._BlockedG; linear cones only, the SOCP keeps dense rows) or not (off: dense 9-column "
+                         "elastic rows); several: the first plain, a later 'off' with the suffix _dense ('on': _blocks)")
     ap.add_argument("--qpax-max-iter", type=int, default=30)
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
     ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
@@ -168,13 +168,16 @@ def main(argv=None):
     solvers = {}
     # "_main_phase": elastic phase off, i.e. the cost when no lane is infeasible (the usual
     # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
-    kel_modes = args.kernel_elastic if args.kernel != "xla" else ["off"]
+    args.blocks = list(dict.fromkeys(args.blocks))  # a repeated entry would overwrite its own names
+    kel_modes = list(dict.fromkeys(args.kernel_elastic)) if args.kernel != "xla" else ["off"]
     for el in args.elimination:
         for blk in args.blocks:
             d_s, d_p = (dims, pdims) if blk == "on" else (dims.replace(blocks=()), pdims.replace(blocks=()))
             for kel in kel_modes:
-                sfx = ("" if el == args.elimination[0] else "_" + el) + ("" if blk == args.blocks[0] else "_dense") \
-                    + ("" if kel == kel_modes[0] else "_kel")
+                # names: the first entry of each option plain, the others by value (never by position)
+                sfx = ("" if el == args.elimination[0] else "_" + el) \
+                    + ("" if blk == args.blocks[0] else {"off": "_dense", "on": "_blocks"}[blk]) \
+                    + ("" if kel == kel_modes[0] else {"on": "_kel", "off": "_nokel"}[kel])
                 first_kel = kel == kel_modes[0]
                 for nm, st in (("", settings), ("_main_phase", main_only)):
                     if nm and not first_kel:  # the main phase does not depend on kernel_elastic
