@@ -456,6 +456,34 @@ def test_pallas_settings_are_checked():
         socp.F64.replace(kernel_warps=3)
 
 
+def test_cold_starts_agree():
+    """The main phase from CVXOPT's least-squares start (cold_start="lstsq") against the
+    default start at x_p on the 1264 reference problems: the same statuses, on converged
+    lanes the same objective (1e-6 relative, the Clarabel tolerance of
+    test_batch_matches_clarabel_f64) and x to 1e-4 (with dual_tol 1e-6, x near an SOC
+    boundary is pinned to ~1e-5 only), and on INFEASIBLE lanes the same elastic optimum
+    (J + rho/2 |A x - b|^2 within 1e-9 relative)."""
+    progs, _, _ = problems()
+    x0, i0 = solve64()(progs)
+    status = np.asarray(i0.status)
+    conv, infe = status == socp.Status.CONVERGED, np.flatnonzero(status == socp.Status.INFEASIBLE)
+    assert conv.sum() >= 1000 and len(infe) >= N_INFEASIBLE
+    x, info = jax.jit(lambda p: socp.solve_batch(p, DIMS, settings=S64.replace(cold_start="lstsq")))(progs)
+    np.testing.assert_array_equal(np.asarray(info.status), status)
+    np.testing.assert_allclose(np.asarray(x)[conv], np.asarray(x0)[conv], atol=1e-4)
+    for i in np.flatnonzero(conv):
+        q = lane(progs, i)
+        f0 = objective(q, np.asarray(x0[i]))
+        assert abs(objective(q, np.asarray(x[i])) - f0) <= 1e-6 * max(1.0, abs(f0)), (i, objective(q, np.asarray(x[i])), f0)
+    rho = S64.elastic_penalty
+    fe = lambda q, x: 0.5 * x @ q.P @ x + q.q @ x + 0.5 * rho * np.sum((q.A @ x - q.b) ** 2)  # noqa: E731
+    rel = [abs(fe(lane(progs, i), np.asarray(x[i])) - fe(lane(progs, i), np.asarray(x0[i])))
+           / abs(fe(lane(progs, i), np.asarray(x0[i]))) for i in infe]
+    assert max(rel) <= 1e-9, np.sort(rel)[-5:]
+    with pytest.raises(ValueError, match="cold_start must be"):
+        socp.F64.replace(cold_start="zero")
+
+
 def test_float32():
     progs, refs, _ = problems()
     n = 512

@@ -164,12 +164,28 @@ class SolverSettings:
       relax_iterations: Newton steps from the solution to the relaxed point.
       warm_margin: a warm start shifts s = h - G x0 to at least this far inside
         the cone and sets z = warm_margin * s^{-1}.
+      cold_start: the main phase's start without x0. "particular": the warm start
+        from x0 = x_p, the least-norm point of A x = b (for the allocation, the
+        closed-form pseudo-inverse force), which needs no solve; "lstsq": CVXOPT's
+        start (least squares with W = I, s and z shifted into K). On the 8192
+        benchmark problems (float64, tol 1e-5) "particular" converges in 3.4
+        iterations on average against 6.2, with the same statuses
+        (docs/performance.md, session 8). The elastic phase keeps CVXOPT's start
+        (the particular point, or the main phase's last iterate, took more
+        iterations there).
       dual_tol: if set, the dual residual is tested at max(tol, dual_tol): near an
         SOC boundary the NT-scaled normal equations limit it to ~1e-9 (f64) while
         x and the gap keep converging.
       refine: one step of iterative refinement of each Newton solve in the main
         phase (always on in the elastic phase); keeps the dual residual falling
         when H = P + G^T W^-2 G becomes ill-conditioned near the solution.
+      refine_predictor: refine the affine (predictor) solve too, not only the
+        corrector's, whose direction is the step taken (XLA path; the fused QP
+        paths refine both). Off in ``F64``: on the 8192 benchmark problems the
+        same statuses and x within 2e-8, 7-12 % faster complete solves on the CPU;
+        with no refinement at all in the elastic phase it would be twice as fast
+        there but stalls on rare lanes. On in ``F32``, where the unrefined
+        predictor changed 0.05-0.8 % of the statuses (docs/performance.md, session 8).
       compact_after: with L >= 8 lanes, the main phase runs this many iterations on
         every lane; the lanes still unconverged then (stragglers) are gathered into
         buffers of ceil(compact_fraction * L) lanes that finish the remaining
@@ -221,7 +237,7 @@ class SolverSettings:
     refine: bool = static_field(default=True)
     dual_tol: float | None = static_field(default=None)
     step_fraction: float = static_field(default=0.99)
-    compact_after: int = static_field(default=8)
+    compact_after: int = static_field(default=5)
     compact_fraction: float = static_field(default=0.125)
     fused_linear: bool = static_field(default=False)
     certificate_tol: float = static_field(default=1e-6)
@@ -229,8 +245,12 @@ class SolverSettings:
     kernel_lanes: int = static_field(default=16)
     kernel_warps: int = static_field(default=4)
     kernel_elastic: bool = static_field(default=False)
+    cold_start: str = static_field(default="particular")
+    refine_predictor: bool = static_field(default=False)
 
     def __post_init__(self):
+        if self.cold_start not in ("particular", "lstsq"):
+            raise ValueError(f"SolverSettings.cold_start must be 'particular' or 'lstsq', got {self.cold_start!r}")
         if self.kernel not in ("xla", "pallas"):
             raise ValueError(f"SolverSettings.kernel must be 'xla' or 'pallas', got {self.kernel!r}")
         if self.kernel_lanes < 1 or self.kernel_lanes & (self.kernel_lanes - 1):
@@ -240,7 +260,8 @@ class SolverSettings:
 
 
 F64 = SolverSettings()
-F32 = SolverSettings(iterations=20, tol=1e-4, elastic_penalty=1e4, infeasible_tol=1e-2, kappa=1e-4, certificate_tol=1e-4)
+F32 = SolverSettings(iterations=20, tol=1e-4, elastic_penalty=1e4, infeasible_tol=1e-2, kappa=1e-4, certificate_tol=1e-4,
+                     refine_predictor=True)
 
 
 @pytree_dataclass
@@ -852,7 +873,7 @@ def _ipm_step(core, it, lay, degree, settings, kappa=None, refine=False):
     e = _identity(lay, it.s.dtype)
     if kappa is None:
         mu = jnp.sum(lam * lam, axis=0) / degree
-        da, ds_t, dz_t = _direction(core, scal, Gs, fac, rx, rz, -lam, lay, refine)
+        da, ds_t, dz_t = _direction(core, scal, Gs, fac, rx, rz, -lam, lay, refine and settings.refine_predictor)
         alpha = jnp.minimum(1.0, jnp.minimum(_max_step(lam, ds_t, lay), _max_step(lam, dz_t, lay)))
         mu_aff = jnp.sum((lam + alpha * ds_t) * (lam + alpha * dz_t), axis=0) / degree
         sigma = jnp.clip(mu_aff / mu, 0.0, 1.0) ** 3
@@ -1194,8 +1215,10 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None)
     def head(t):
         p, e, x = t if prep is None else prep(*t)
         core = _reduced(p, e)
-        if x is None:
+        if x is None and settings.cold_start == "lstsq":  # CVXOPT's start
             it = _cold_start(core, lay)
+        elif x is None:  # a = 0: x = x_p, the least-norm point of A x = b
+            it = _warm_start(core, jnp.zeros_like(core.q), lay, settings.warm_margin)
         else:
             it = _warm_start(core, _coords(e.N, x - e.x_p), lay, settings.warm_margin)
         it, (rx, rz, gap) = _run(core, it, lay, degree, settings, k0, refine=settings.refine)
