@@ -90,6 +90,9 @@ def main(argv=None):
     ap.add_argument("--out", default="docs/results/bench_allocation_cpu.json")
     ap.add_argument("--precision", choices=["f64", "f32"], default="f64")
     ap.add_argument("--tol", type=float, default=None, help="all solvers; default 1e-6 (f64) / 1e-4 (f32)")
+    ap.add_argument("--ours-tol", type=float, default=None,
+                    help="ours only: a tolerance other than --tol (e.g. tighter, to match the baselines' accuracy "
+                         "against Clarabel; their criteria differ: ours relative, qpax absolute)")
     ap.add_argument("--iterations", type=int, default=14, help="ours, main phase (fixed count)")
     ap.add_argument("--chunk", type=int, default=None, help="ours: lanes per chunk; default 8 on CPU, none on GPU")
     ap.add_argument("--buffer", type=int, default=None, help="ours: straggler/elastic buffer lanes; default 4 x chunk")
@@ -112,6 +115,10 @@ def main(argv=None):
                     help="ours: ConeDims.blocks declared (on: the elastic phase works on each row's vehicle, "
                          "socp._BlockedG; linear cones only, the SOCP keeps dense rows) or not (off: dense 9-column "
                          "elastic rows); several: the first plain, a later 'off' with the suffix _dense ('on': _blocks)")
+    ap.add_argument("--defaults", choices=["current", "session7"], nargs="+", default=["current"],
+                    help="ours: the solver settings' defaults; session7 = those before session 8 (CVXOPT's cold start, "
+                         "compact_after 8, the predictor solve refined), for an A/B in one run; several: "
+                         "the first plain, a later entry with the suffix _<entry>")
     ap.add_argument("--qpax-max-iter", type=int, default=30)
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
     ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
@@ -133,7 +140,8 @@ def main(argv=None):
     dtype = jnp.float64 if f64 else jnp.float32
     tol = args.tol if args.tol is not None else (1e-6 if f64 else 1e-4)
     base = socp.F64 if f64 else socp.F32
-    settings = base.replace(tol=tol, iterations=args.iterations, fused_linear=args.fused_linear)
+    settings = base.replace(tol=tol if args.ours_tol is None else args.ours_tol, iterations=args.iterations,
+                            fused_linear=args.fused_linear)
     main_only = settings.replace(elastic=False)
     chunk = args.chunk if args.chunk is not None else (8 if jax.default_backend() == "cpu" else None)
 
@@ -170,16 +178,20 @@ def main(argv=None):
     # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
     args.blocks = list(dict.fromkeys(args.blocks))  # a repeated entry would overwrite its own names
     kel_modes = list(dict.fromkeys(args.kernel_elastic)) if args.kernel != "xla" else ["off"]
-    for el in args.elimination:
+    args.defaults = list(dict.fromkeys(args.defaults))
+    starts = {"current": {}, "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True)}
+    for el, cs in ((e, c) for e in args.elimination for c in args.defaults):
         for blk in args.blocks:
             d_s, d_p = (dims, pdims) if blk == "on" else (dims.replace(blocks=()), pdims.replace(blocks=()))
             for kel in kel_modes:
                 # names: the first entry of each option plain, the others by value (never by position)
                 sfx = ("" if el == args.elimination[0] else "_" + el) \
+                    + ("" if cs == args.defaults[0] else "_" + cs) \
                     + ("" if blk == args.blocks[0] else {"off": "_dense", "on": "_blocks"}[blk]) \
                     + ("" if kel == kel_modes[0] else {"on": "_kel", "off": "_nokel"}[kel])
                 first_kel = kel == kel_modes[0]
                 for nm, st in (("", settings), ("_main_phase", main_only)):
+                    st = st.replace(**starts[cs])
                     if nm and not first_kel:  # the main phase does not depend on kernel_elastic
                         continue
                     if "socp" not in args.skip and first_kel:
@@ -317,12 +329,16 @@ def main(argv=None):
         "host": platform.processor() or platform.machine(),
         "precision": args.precision,
         "tolerance": tol,
+        "tolerance_ours": settings.tol,
         "ours": {
             "iterations": settings.iterations,
             "elastic_iterations": settings.elastic_iterations,
             "chunk": chunk,
             "buffer": args.buffer or (4 * chunk if chunk else None),  # solve_batch's default
             "compact_after": settings.compact_after,
+            "cold_start": settings.cold_start,
+            "defaults": {cs: dict(starts[cs], names="plain" if cs == args.defaults[0] else "suffix _" + cs)
+                         for cs in args.defaults},
             "fused_linear": settings.fused_linear,
             "elimination": {el: ("random_problems.wrench_elimination" if el == "closed" else "socp Householder QR")
                             + ", in the timed call; solver names " + ("plain" if el == args.elimination[0] else "suffix _" + el)

@@ -14,6 +14,11 @@
 #                                       # kernel (blocked) in a run of its own (~7 min in all)
 #   bash experiments/gpu_session.sh G   # the same in one process (no dense rows; ~5 min)
 #   bash experiments/gpu_session.sh H   # G without the XLA path (qpax the baseline; ~4 min)
+#   bash experiments/gpu_session.sh J   # the shortest: the default kernel configuration (kernel main phase, XLA
+#                                       # elastic phase) with qpax, float32, batches 8192 and 65536 (~3 min)
+#   bash experiments/gpu_session.sh I   # session 8: stage G with session 8's defaults (start at x_p), then
+#                                       # those against session 7's defaults (--defaults current session7) on the
+#                                       # kernel main phase and the XLA path (~8 min)
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
@@ -64,6 +69,17 @@ elif [ "$stage" = G ]; then  # stage F in one process, for a short lease: kernel
   run 330 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
       --kernel-elastic off on --blocks on --out "$OUT/bench_allocation_gpu_f32_kernel_65536.json"
+elif [ "$stage" = I ]; then
+  run 330 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
+      --kernel-elastic off on --blocks on --out "$OUT/bench_allocation_gpu_f32_kernel_65536.json"
+  run 200 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
+      --defaults current session7 --out "$OUT/bench_allocation_gpu_f32_defaults_65536.json"
+elif [ "$stage" = J ]; then
+  run 240 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 \
+      --out "$OUT/bench_allocation_gpu_f32_kernel_default.json"
 elif [ "$stage" = H ]; then  # G without the XLA twin, for the last minutes of a lease
   run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 \
