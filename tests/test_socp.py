@@ -39,6 +39,11 @@ def objective(prog, x):
     return 0.5 * x @ prog.P @ x + prog.q @ x
 
 
+def elastic_objective(prog, x, rho):
+    """J + rho/2 |A x - b|^2: what the elastic phase minimises over the cones."""
+    return objective(prog, x) + 0.5 * rho * np.sum((prog.A @ x - prog.b) ** 2)
+
+
 def lane(tree, i):
     return jax.tree.map(lambda a: np.asarray(a[i]), tree)
 
@@ -198,9 +203,8 @@ def test_blocks_do_not_change_the_solution():
     # the polyhedral outer cones admit more thrust: most beyond-capacity lanes become feasible there
     assert conv.sum() >= 90 and (status == socp.Status.INFEASIBLE).sum() >= 10
     np.testing.assert_allclose(np.asarray(xb)[conv], np.asarray(xd)[conv], rtol=1e-8, atol=1e-8)
-    fe = lambda q, x: 0.5 * x @ q.P @ x + q.q @ x + 0.5 * rho * np.sum((q.A @ x - q.b) ** 2)  # noqa: E731
-    rel = np.array([abs(fe(lane(poly, i), np.asarray(xb[i])) - fe(lane(poly, i), np.asarray(xd[i])))
-                    / abs(fe(lane(poly, i), np.asarray(xd[i]))) for i in np.flatnonzero(~conv)])
+    fe = lambda i, x: elastic_objective(lane(poly, i), np.asarray(x[i]), rho)  # noqa: E731
+    rel = np.array([abs(fe(i, xb) - fe(i, xd)) / abs(fe(i, xd)) for i in np.flatnonzero(~conv)])
     assert np.max(rel) <= 1e-9, np.sort(rel)[-5:]
 
 
@@ -476,9 +480,8 @@ def test_cold_starts_agree():
         f0 = objective(q, np.asarray(x0[i]))
         assert abs(objective(q, np.asarray(x[i])) - f0) <= 1e-6 * max(1.0, abs(f0)), (i, objective(q, np.asarray(x[i])), f0)
     rho = S64.elastic_penalty
-    fe = lambda q, x: 0.5 * x @ q.P @ x + q.q @ x + 0.5 * rho * np.sum((q.A @ x - q.b) ** 2)  # noqa: E731
-    rel = [abs(fe(lane(progs, i), np.asarray(x[i])) - fe(lane(progs, i), np.asarray(x0[i])))
-           / abs(fe(lane(progs, i), np.asarray(x0[i]))) for i in infe]
+    fe = lambda i, v: elastic_objective(lane(progs, i), np.asarray(v[i]), rho)  # noqa: E731
+    rel = [abs(fe(i, x) - fe(i, x0)) / abs(fe(i, x0)) for i in infe]
     assert max(rel) <= 1e-9, np.sort(rel)[-5:]
     with pytest.raises(ValueError, match="cold_start must be"):
         socp.F64.replace(cold_start="zero")
