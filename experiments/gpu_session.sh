@@ -14,11 +14,11 @@
 #                                       # kernel (blocked) in a run of its own (~7 min in all)
 #   bash experiments/gpu_session.sh G   # the same in one process (no dense rows; ~5 min)
 #   bash experiments/gpu_session.sh H   # G without the XLA path (qpax the baseline; ~4 min)
-#   bash experiments/gpu_session.sh J   # the shortest: the default kernel configuration (kernel main phase, XLA
-#                                       # elastic phase) with qpax, float32, batches 8192 and 65536 (~3 min)
 #   bash experiments/gpu_session.sh I   # session 8: stage G with session 8's defaults (start at x_p), then
 #                                       # those against session 7's defaults (--defaults current session7) on the
 #                                       # kernel main phase and the XLA path (~8 min)
+#   bash experiments/gpu_session.sh J   # the shortest: the default kernel configuration (kernel main phase, XLA
+#                                       # elastic phase) with qpax, float32, batches 8192 and 65536 (~3 min)
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
