@@ -93,6 +93,9 @@ def main(argv=None):
     ap.add_argument("--ours-tol", type=float, default=None,
                     help="ours only: a tolerance other than --tol (e.g. tighter, to match the baselines' accuracy "
                          "against Clarabel; their criteria differ: ours relative, qpax absolute)")
+    ap.add_argument("--certificate-tol", type=float, default=None,
+                    help="ours: the main phase's infeasibility certificate tolerance (socp certificate_tol); default the "
+                         "solver's")
     ap.add_argument("--iterations", type=int, default=14, help="ours, main phase (fixed count)")
     ap.add_argument("--chunk", type=int, default=None, help="ours: lanes per chunk; default 8 on CPU, none on GPU")
     ap.add_argument("--buffer", type=int, default=None, help="ours: straggler/elastic buffer lanes; default 4 x chunk")
@@ -115,9 +118,10 @@ def main(argv=None):
                     help="ours: ConeDims.blocks declared (on: the elastic phase works on each row's vehicle, "
                          "socp._BlockedG; linear cones only, the SOCP keeps dense rows) or not (off: dense 9-column "
                          "elastic rows); several: the first plain, a later 'off' with the suffix _dense ('on': _blocks)")
-    ap.add_argument("--defaults", choices=["current", "session7"], nargs="+", default=["current"],
-                    help="ours: the solver settings' defaults; session7 = those before session 8 (CVXOPT's cold start, "
-                         "compact_after 8, the predictor solve refined), for an A/B in one run; several: "
+    ap.add_argument("--defaults", choices=["current", "session8", "session7"], nargs="+", default=["current"],
+                    help="ours: the solver settings' defaults; session8 = those before session 9 (the main phase's "
+                         "certificate at 1e-6 in float64, 1e-4 in float32), session7 = those before session 8 (also "
+                         "CVXOPT's cold start, compact_after 8, the predictor solve refined), for an A/B in one run; several: "
                          "the first plain, a later entry with the suffix _<entry>")
     ap.add_argument("--qpax-max-iter", type=int, default=30)
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
@@ -142,6 +146,8 @@ def main(argv=None):
     base = socp.F64 if f64 else socp.F32
     settings = base.replace(tol=tol if args.ours_tol is None else args.ours_tol, iterations=args.iterations,
                             fused_linear=args.fused_linear)
+    if args.certificate_tol is not None:
+        settings = settings.replace(certificate_tol=args.certificate_tol)
     main_only = settings.replace(elastic=False)
     chunk = args.chunk if args.chunk is not None else (8 if jax.default_backend() == "cpu" else None)
 
@@ -179,7 +185,9 @@ def main(argv=None):
     args.blocks = list(dict.fromkeys(args.blocks))  # a repeated entry would overwrite its own names
     kel_modes = list(dict.fromkeys(args.kernel_elastic)) if args.kernel != "xla" else ["off"]
     args.defaults = list(dict.fromkeys(args.defaults))
-    starts = {"current": {}, "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True)}
+    cert8 = dict(certificate_tol=1e-6 if f64 else 1e-4)
+    starts = {"current": {}, "session8": cert8,
+              "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True, **cert8)}
     for el, cs in ((e, c) for e in args.elimination for c in args.defaults):
         for blk in args.blocks:
             d_s, d_p = (dims, pdims) if blk == "on" else (dims.replace(blocks=()), pdims.replace(blocks=()))
@@ -330,6 +338,7 @@ def main(argv=None):
         "precision": args.precision,
         "tolerance": tol,
         "tolerance_ours": settings.tol,
+        "certificate_tol_ours": settings.certificate_tol,
         "ours": {
             "iterations": settings.iterations,
             "elastic_iterations": settings.elastic_iterations,

@@ -202,11 +202,18 @@ class SolverSettings:
       certificate_tol: a lane of the main phase stops as soon as its multipliers
         certify that the cone constraints cannot be met with A x = b (Farkas: z in
         K, h^T z < 0, |G^T z|_inf <= certificate_tol (-h^T z), in the reduced
-        problem); it then goes to the elastic phase like any unconverged lane. On
-        the 8192 benchmark problems the ratio stays above 0.08 on every lane that
-        converges and falls below 1e-6 within 8 iterations on every polyhedral
-        lane that ends INFEASIBLE (within 14 on 99.8 % of the SOCP ones);
-        experiments/certificate_margin.py.
+        problem); it then goes to the elastic phase like any unconverged lane. A
+        false certificate would cost a feasible lane its convergence (the elastic
+        solution, status MAX_ITER), never give it a wrong INFEASIBLE. On the 8192
+        benchmark problems (float64 and float32, polyhedral and SOCP) the ratio
+        never falls below 0.118 on a lane that converges, at any of its first 14
+        iterations; 1e-3 (the default, 100x below that) stops the INFEASIBLE lanes
+        after a median of 8 (polyhedral) / 7 (SOCP) iterations instead of 10 / 12
+        at session 8's 1e-6, with the same statuses and solutions
+        (experiments/certificate_margin.py, docs/results/issue3/session9/certificate_margin_*.json).
+      elastic_certificate_tol: the same test in the elastic phase, whose problem
+        is infeasible only if the cones alone are; kept tight there (1e-6 / 1e-4 in
+        ``F32``): at 1e-3 it stopped elastic lanes whose cones can be met.
       kernel: "pallas" runs the iterations of a program with linear cones only (a
         QP: the polyhedral allocation, its elastic phase) as one fused Pallas kernel
         per tile of ``kernel_lanes`` lanes (:mod:`cooptele.allocation.pallas_qp`;
@@ -240,7 +247,8 @@ class SolverSettings:
     compact_after: int = static_field(default=5)
     compact_fraction: float = static_field(default=0.125)
     fused_linear: bool = static_field(default=False)
-    certificate_tol: float = static_field(default=1e-6)
+    certificate_tol: float = static_field(default=1e-3)
+    elastic_certificate_tol: float = static_field(default=1e-6)
     kernel: str = static_field(default="xla")
     kernel_lanes: int = static_field(default=16)
     kernel_warps: int = static_field(default=4)
@@ -260,7 +268,7 @@ class SolverSettings:
 
 
 F64 = SolverSettings()
-F32 = SolverSettings(iterations=20, tol=1e-4, elastic_penalty=1e4, infeasible_tol=1e-2, kappa=1e-4, certificate_tol=1e-4,
+F32 = SolverSettings(iterations=20, tol=1e-4, elastic_penalty=1e4, infeasible_tol=1e-2, kappa=1e-4, elastic_certificate_tol=1e-4,
                      refine_predictor=True)
 
 
@@ -1259,7 +1267,8 @@ def _phase2(prog, elim, sol1, dims, settings, active=None):
     CPU the dense core measured faster: docs/performance.md, session 7). active: lanes
     to solve (the others start done); with it the loop exits early."""
     lay, degree = _layout_internal(dims), dims.degree
-    run_st = settings if settings.kernel_elastic else settings.replace(kernel="xla")  # see kernel_elastic
+    run_st = settings.replace(certificate_tol=settings.elastic_certificate_tol)
+    run_st = run_st if settings.kernel_elastic else run_st.replace(kernel="xla")  # see kernel_elastic
     core = _elastic(prog, elim, settings.elastic_penalty, None if lay[2] else dims)
     it = _cold_start(core, lay)
     if active is not None:
