@@ -128,8 +128,9 @@ def main(argv=None):
     ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--interleave", action="store_true",
-                    help="per batch, time the solvers in alternation (round r calls every solver once): run-to-run "
-                         "drift of a shared machine then hits all solvers alike; medians per solver as usual")
+                    help="per batch, time the solvers in alternation (round r calls every solver once, odd rounds in "
+                         "reverse order): run-to-run drift of a shared machine then hits all solvers alike, and no "
+                         "solver always runs first (session 9: the first read up to 13 %% low); medians per solver")
     ap.add_argument("--clarabel-n", type=int, default=200)
     ap.add_argument("--accuracy-n", type=int, default=200, help="lanes compared with Clarabel")
     ap.add_argument("--seed", type=int, default=0)
@@ -271,8 +272,8 @@ def main(argv=None):
                     for nm, (fn, kind) in solvers.items() if not (nm == "jaxopt_osqp" and b > args.osqp_max_batch)}
             outs = {nm: jax.block_until_ready(fn(d)) for nm, (fn, d) in live.items()}  # compile + warm-up
             times = {nm: [] for nm in live}
-            for _ in range(args.repeats):
-                for nm, (fn, d) in live.items():
+            for r in range(args.repeats):  # odd rounds in reverse order: no solver always runs first
+                for nm, (fn, d) in (list(live.items()) if r % 2 == 0 else list(live.items())[::-1]):
                     t0 = time.perf_counter()
                     jax.block_until_ready(fn(d))
                     times[nm].append(time.perf_counter() - t0)
@@ -362,7 +363,8 @@ def main(argv=None):
         "qpax": {"backend": "explicit", "max_iter": args.qpax_max_iter, "criterion": "absolute |KKT|_inf <= tol"},
         "jaxopt_osqp": {"maxiter": args.osqp_maxiter, "max_batch": args.osqp_max_batch},
         "timing": f"median of {args.repeats} calls after one warm-up (compile) call; block_until_ready"
-                  + ("; the solvers called in alternation, one call each per round" if args.interleave else ""),
+                  + ("; the solvers called in alternation, one call each per round, odd rounds in reverse order"
+                     if args.interleave else ""),
         "versions": {k: _version(k) for k in ("jax", "jaxlib", "qpax", "jaxopt", "clarabel", "numpy")},
         "python": sys.version.split()[0],
         "notes": notes,
