@@ -209,7 +209,7 @@ class SolverSettings:
         never falls below 0.118 on a lane that converges, at any of its first 14
         iterations; 1e-3 (the default, 100x below that) stops the INFEASIBLE lanes
         after a median of 8 (polyhedral) / 7 (SOCP) iterations instead of 10 / 12
-        at session 8's 1e-6, with the same statuses and solutions
+        at session 8's 1e-6 (float64), with the same statuses and solutions
         (experiments/certificate_margin.py, docs/results/issue3/session9/certificate_margin_*.json).
       elastic_certificate_tol: the same test in the elastic phase, whose problem
         is infeasible only if the cones alone are; kept tight there (1e-6 / 1e-4 in
