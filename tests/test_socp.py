@@ -505,6 +505,39 @@ def test_float32():
         assert abs(objective(p, x64[i]) - fr) <= 1e-4 * max(1.0, abs(fr))
 
 
+def test_stalled_lanes_stop_without_changing_results():
+    """socp._stop_if_stalled: a lane whose step is rejected (and that is not converged)
+    stops at once instead of recomputing the same rejected step until the loop ends.
+    On 512 float32 benchmark problems (SOCP and polyhedral, straggler and elastic
+    buffers of 32 lanes) every output is bitwise the one without it; the mechanism
+    does fire (SOCP elastic phase on all lanes: some lanes stop stalled)."""
+    dims = DIMS
+    progs = jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32))(jax.random.split(jax.random.PRNGKey(0), 512))
+    poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, dims)[0])(progs)
+    pdims = rp.polyhedral_outer(lane(progs, 0), dims)[1]
+    elim = jax.vmap(rp.wrench_elimination)(progs.A, progs.b)
+    for p, d in ((progs, dims), (poly, pdims)):
+        on, off = [jax.jit(lambda pb, s=S32.replace(stop_stalled=f): socp.solve_batch(pb, d, elim=elim, settings=s, chunk=8))(p)
+                   for f in (True, False)]
+        for a, b in zip(jax.tree.leaves(on), jax.tree.leaves(off)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # the elastic iterations of every lane, as in socp._phase2, without the certificate
+    st = S32.replace(certificate_tol=0.0)
+    last = lambda t: jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), t)  # noqa: E731
+    prog_i, el = socp._prepare(last(progs), dims, last(elim))
+    idims = socp._internal_dims(dims)
+    lay = socp._layout_internal(idims)
+    core = socp._elastic(prog_i, el, st.elastic_penalty)
+    run = jax.jit(lambda c, s: socp._run(c, socp._cold_start(c, lay), lay, idims.degree, s, 40, refine=True, early_exit=True)[0],
+                  static_argnums=1)
+    on, off = run(core, st), run(core, st.replace(stop_stalled=False))
+    stalled = np.asarray(on.cert)
+    assert stalled.sum() >= 4 and not np.asarray(off.cert).any()
+    assert not np.asarray(off.done)[stalled].any()  # without the stop they run to the end of the loop
+    for f in ("a", "s", "z", "steps"):
+        np.testing.assert_array_equal(np.asarray(getattr(on, f)), np.asarray(getattr(off, f)), err_msg=f)
+
+
 def test_warm_start_and_closed_form_elimination():
     """Next control step (wrench moved ~1 %), warm from the previous solution, with the
     closed-form squeeze-mode null space: same answer as a cold Householder solve, fewer iterations."""

@@ -46,7 +46,7 @@ def _next_pow2(n):
     return 1 << max(0, int(n - 1).bit_length())
 
 
-def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert_tol, blocks,
+def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert_tol, stop_stalled, blocks,
             p_ref, q_ref, c0_ref, g_ref, t_ref, h_ref, a_ref, s_ref, z_ref, done_ref, steps_ref, cert_ref,
             ao_ref, so_ref, zo_ref, doneo_ref, stepso_ref, certo_ref, rx_ref, rz_ref, gap_ref):
     dt = h_ref.dtype
@@ -191,7 +191,12 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
         low = jnp.minimum(mmin(s2), mmin(z2))
         ok = (low > 0) & finite(msum(s2 + z2) + functools.reduce(jnp.add, a2))
         keep = done | ~ok
-        done = done | (~ok & converged(a, st, loose=True))
+        loose = ~ok & converged(a, st, loose=True)
+        if stop_stalled:  # socp._stop_if_stalled: a rejected step recurs unchanged
+            stalled = ~done & ~ok & ~loose
+            cert = cert | stalled
+            loose = loose | stalled
+        done = done | loose
         a = [jnp.where(keep, a[i], a2[i]) for i in range(k)]
         s = jnp.where(keep[None, :], s, s2)
         z = jnp.where(keep[None, :], z, z2)
@@ -218,12 +223,13 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
 
 
 def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual_tol, step_fraction, refine,
-        cert_tol, lanes=16, warps=4, interpret=None, basis=None, runs=None):
+        cert_tol, stop_stalled=True, lanes=16, warps=4, interpret=None, basis=None, runs=None):
     """The iterations of ``socp._run_lin`` on lane-last data, one kernel call.
 
     Args (L lanes, k unknowns, M rows): P (k, k, L), q (k, L), c0 (L,), G (k, M, L)
     (column-major), h (M, L), iterate a (k, L), s, z (M, L) with s, z > 0,
-    done (L,) bool, steps (L,) int32, cert (L,) bool (see socp._certified).
+    done (L,) bool, steps (L,) int32, cert (L,) bool (see socp._certified;
+    stop_stalled: socp._stop_if_stalled).
     Blocked G (socp._BlockedG, the elastic phase with ConeDims.blocks): G is then
     (kb, M, L), the nonzero x-space columns of each row, basis (n, k, L) the basis T
     (constraint matrix G_x T) and runs ((start, stop), ...) the rows of block b,
@@ -270,7 +276,7 @@ def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual
                  sd((Lp,), jnp.int32), sd((Lp,), dt), sd((Lp,), dt), sd((Lp,), dt)]
     kern = functools.partial(_kernel, k, M, Mp, int(n_iter), float(degree), float(tol),
                              None if dual_tol is None else float(dual_tol), float(step_fraction), bool(refine),
-                             float(cert_tol), None if basis is None else (kg, tuple((int(a), int(e)) for a, e in runs)))
+                             float(cert_tol), bool(stop_stalled), None if basis is None else (kg, tuple((int(a), int(e)) for a, e in runs)))
     extra = {} if interpret else dict(compiler_params=pltr.CompilerParams(num_warps=warps, num_stages=1))
     out = pl.pallas_call(kern, grid=(Lp // T,), in_specs=in_specs, out_specs=out_specs, out_shape=out_shape,
                          interpret=interpret, **extra)(*args)

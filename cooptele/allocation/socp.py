@@ -32,7 +32,8 @@ Algorithm (CVXOPT ``coneqp`` / ECOS style):
   buffers, a while_loop over as many buffers as they fill) to finish the main
   phase, and again for the elastic phase, each buffer stopping once all its
   lanes are done. Converged lanes cost nothing more; the per-lane arithmetic is
-  unchanged.
+  unchanged. A lane whose step is rejected there without convergence stops at
+  once (``stop_stalled``): it would recompute the same rejected step to the end.
 - **One fused kernel for QPs on a GPU** (``SolverSettings.kernel="pallas"``): with
   linear cones only, the main-phase iterations (and with ``kernel_elastic`` the
   elastic ones) run as one Pallas kernel per tile of lanes
@@ -186,6 +187,12 @@ class SolverSettings:
         with no refinement at all in the elastic phase it would be twice as fast
         there but stalls on rare lanes. On in ``F32``, where the unrefined
         predictor changed 0.05-0.8 % of the statuses (docs/performance.md, session 8).
+      stop_stalled: a lane whose step is rejected (rounding onto the cone boundary,
+        or overflow) and that is not converged stops at once (unconverged) in a
+        while loop (straggler and elastic buffers, the kernel's tiles), instead of
+        recomputing the same rejected step until the loop ends and holding its
+        buffer or tile open. Changes no output (test_stalled_lanes_stop_without_changing_results);
+        on by default (off: session 9's behaviour, for benchmarks).
       compact_after: with L >= 8 lanes, the main phase runs this many iterations on
         every lane; the lanes still unconverged then (stragglers) are gathered into
         buffers of ceil(compact_fraction * L) lanes that finish the remaining
@@ -255,6 +262,7 @@ class SolverSettings:
     kernel_elastic: bool = static_field(default=False)
     cold_start: str = static_field(default="particular")
     refine_predictor: bool = static_field(default=False)
+    stop_stalled: bool = static_field(default=True)
 
     def __post_init__(self):
         if self.cold_start not in ("particular", "lstsq"):
@@ -803,7 +811,7 @@ class _Iterate:
     z: jax.Array  # (M, L)
     done: jax.Array  # (L,) bool: the lane stopped (converged, or cert)
     steps: jax.Array  # (L,) int32
-    cert: jax.Array  # (L,) bool: stopped on a certificate of primal infeasibility
+    cert: jax.Array  # (L,) bool: stopped unconverged (a certificate of primal infeasibility, or stalled)
 
 
 def _amax(v):
@@ -843,6 +851,18 @@ def _stop_if_certified(it, cert):
     """Stop (freeze) a running lane that carries a certificate of infeasibility."""
     new = cert & ~it.done
     return it.replace(done=it.done | new, cert=it.cert | new)
+
+
+def _stop_if_stalled(it, stalled, settings):
+    """Stop (freeze, unconverged) a lane whose step was rejected and that is not converged:
+    its iterate is unchanged, so every later iteration of the same loop would compute and
+    reject the same step. Stopping it changes no output; only its buffer (a while_loop) or
+    kernel tile can exit sooner. Not in the fixed-count scans before compaction: there
+    the lane goes on in a straggler buffer, a differently compiled loop whose round-off
+    can accept the step."""
+    if not settings.stop_stalled:
+        return it
+    return it.replace(done=it.done | stalled, cert=it.cert | stalled)
 
 
 def _inside(v, lay):
@@ -997,9 +1017,10 @@ def _run_lin(core, it, degree, settings, n_iter, refine, early_exit):
         ok = (low > 0) & jnp.isfinite(jnp.sum(s + z, axis=0) + jnp.sum(a, axis=0))
         keep = it.done | ~ok
         pick = lambda n, o: jnp.where(keep, o, n)  # noqa: E731
-        done = it.done | (~ok & conv(it.a, st, loose=True))
-        return _Iterate(a=pick(a, it.a), s=pick(s, it.s), z=pick(z, it.z), done=done, cert=it.cert,
-                        steps=jnp.where(keep, it.steps, it.steps + 1))
+        loose = ~ok & conv(it.a, st, loose=True)
+        new = _Iterate(a=pick(a, it.a), s=pick(s, it.s), z=pick(z, it.z), done=it.done | loose, cert=it.cert,
+                       steps=jnp.where(keep, it.steps, it.steps + 1))
+        return _stop_if_stalled(new, ~it.done & ~ok & ~loose, settings) if early_exit else new
 
     if early_exit:
         _, it = lax.while_loop(lambda c: (c[0] < n_iter) & ~jnp.all(c[1].done), lambda c: (c[0] + 1, body(c[1])), (0, it))
@@ -1027,7 +1048,7 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
         out = pallas_qp.run(
             core.P, core.q, core.c0, G, core.h, it.a, it.s, it.z, it.done, it.steps, it.cert, degree=degree,
             n_iter=n_iter, tol=settings.tol, dual_tol=settings.dual_tol, step_fraction=settings.step_fraction,
-            refine=refine, cert_tol=settings.certificate_tol, lanes=settings.kernel_lanes, warps=settings.kernel_warps,
+            refine=refine, cert_tol=settings.certificate_tol, stop_stalled=settings.stop_stalled, lanes=settings.kernel_lanes, warps=settings.kernel_warps,
             **blk)
         a, s, z, done, steps, cert, rx, rz, gap = out
         # The kernel returns max |r_x|, max |r_z| per lane; as (1, L) rows they read as the residuals.
@@ -1047,7 +1068,10 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
         keep = it.done | ~ok
         new = jax.tree.map(lambda n, o: jnp.where(keep, o, n), new, it)
         if kappa is None:
-            new = new.replace(done=new.done | (~ok & _converged(core, it, rx, rz, gap, terms, settings.tol, loose=True, dual_tol=settings.dual_tol)))
+            loose = ~ok & _converged(core, it, rx, rz, gap, terms, settings.tol, loose=True, dual_tol=settings.dual_tol)
+            new = new.replace(done=new.done | loose)
+            if early_exit:
+                new = _stop_if_stalled(new, ~it.done & ~ok & ~loose, settings)
         return new
 
     if early_exit and kappa is None:
