@@ -24,7 +24,7 @@
 #                                       # certificate at 1e-3 (the default since session 9) against 1e-4 (~9 min)
 #   bash experiments/gpu_session.sh L   # session 10: the two candidates for the complete-solve target first: the
 #                                       # default (kernel main phase, XLA elastic phase) against the blocked
-#                                       # elastic kernel, with qpax, batches 8192 and 65536; then the default with
+#                                       # elastic kernel, with qpax, batch 65536; then the default with
 #                                       # XLA command buffers over while loops and conditionals (~8 min)
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
@@ -100,8 +100,8 @@ elif [ "$stage" = K ]; then  # session 9: the default kernel configuration with 
   run 130 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --defaults current session8 \
       --out "$OUT/bench_allocation_gpu_f32_kernel_cert.json"
-elif [ "$stage" = L ]; then  # session 10: stage H at 8192 and 65536, then stage K's command-buffer run
-  run 320 python3 experiments/bench_allocation.py --precision f32 --batches 8192 65536 --repeats 3 --interleave \
+elif [ "$stage" = L ]; then  # session 10: stage H (batch 65536), then stage K's command-buffer run
+  run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 \
       --kernel-elastic off on --blocks on --out "$OUT/bench_allocation_gpu_f32_kernel_elastic.json"
   run 180 env XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL --xla_gpu_graph_min_graph_size=1" \
