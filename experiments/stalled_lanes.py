@@ -8,6 +8,7 @@ how long a loop that holds such a lane runs. This script measures that on the be
 problems (``random_problems.sample_allocation``, as experiments/bench_allocation.py), for
 the lanes the main phase leaves to the elastic phase:
 
+- whether the complete solve's outputs (x and every SolverInfo field) are bitwise equal;
 - per lane: the elastic iteration at which it stops (steps + 1: the test at the start of
   the next iteration; the cap for a lane that never stops), with and without the stop;
 - per group of G consecutive elastic lanes (G = 8: a tile of the GPU kernel; G = 32: the
@@ -70,6 +71,11 @@ def main(argv=None):
                 elim = jax.vmap(rp.wrench_elimination)(p.A, p.b)
                 _, info = jax.jit(lambda pb, e: socp.solve_batch(pb, d, elim=e, settings=base.replace(elastic=False),
                                                                  chunk=8))(p, elim)
+                # the complete solve (as the CPU benchmark: chunks of 8, buffers of 32) with and without the stop
+                full = [jax.jit(lambda pb, e, f=f: socp.solve_batch(pb, d, elim=e, settings=base.replace(stop_stalled=f),
+                                                                    chunk=8))(p, elim) for f in (False, True)]
+                equal = all(np.array_equal(np.asarray(a), np.asarray(b))
+                            for a, b in zip(jax.tree.leaves(full[0]), jax.tree.leaves(full[1])))
                 idx = np.flatnonzero(np.asarray(info.status) != socp.Status.CONVERGED)
                 pe = jax.tree.map(lambda a: a[idx], p)
                 cap = base.elastic_iterations
@@ -81,7 +87,7 @@ def main(argv=None):
                     if flag:
                         n_stopped_unconverged = int(cert.sum())
                 n = len(idx)
-                row = dict(precision=prec, batch=B, problem=name, elastic_lanes=n,
+                row = dict(precision=prec, batch=B, problem=name, elastic_lanes=n, outputs_bitwise_equal=equal,
                            stopped_unconverged=n_stopped_unconverged,
                            lane_iterations_mean={"off": float(stop[False].mean()), "on": float(stop[True].mean())},
                            groups={})

@@ -508,19 +508,17 @@ def test_float32():
 def test_stalled_lanes_stop_without_changing_results():
     """socp._stop_if_stalled: a lane whose step is rejected (and that is not converged)
     stops at once instead of recomputing the same rejected step until the loop ends.
-    On 512 float32 benchmark problems (SOCP and polyhedral, straggler and elastic
+    On 512 float32 benchmark SOCPs (where lanes stall most; straggler and elastic
     buffers of 32 lanes) every output is bitwise the one without it; the mechanism
-    does fire (SOCP elastic phase on all lanes: some lanes stop stalled)."""
+    does fire (the elastic phase on all lanes: some lanes stop stalled). The kernel
+    path stops them alike (test_pallas_kernel_equals_xla_path)."""
     dims = DIMS
     progs = jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32))(jax.random.split(jax.random.PRNGKey(0), 512))
-    poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, dims)[0])(progs)
-    pdims = rp.polyhedral_outer(lane(progs, 0), dims)[1]
     elim = jax.vmap(rp.wrench_elimination)(progs.A, progs.b)
-    for p, d in ((progs, dims), (poly, pdims)):
-        on, off = [jax.jit(lambda pb, s=S32.replace(stop_stalled=f): socp.solve_batch(pb, d, elim=elim, settings=s, chunk=8))(p)
-                   for f in (True, False)]
-        for a, b in zip(jax.tree.leaves(on), jax.tree.leaves(off)):
-            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    on, off = [jax.jit(lambda pb, s=S32.replace(stop_stalled=f): socp.solve_batch(pb, dims, elim=elim, settings=s, chunk=8))(progs)
+               for f in (True, False)]
+    for a, b in zip(jax.tree.leaves(on), jax.tree.leaves(off)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # the elastic iterations of every lane, as in socp._phase2, without the certificate
     st = S32.replace(certificate_tol=0.0)
     last = lambda t: jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), t)  # noqa: E731
