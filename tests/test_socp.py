@@ -519,6 +519,7 @@ def test_stalled_lanes_stop_without_changing_results():
                for f in (True, False)]
     for a, b in zip(jax.tree.leaves(on), jax.tree.leaves(off)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    on_info_status = on[1].status
     # the elastic iterations of every lane, as in socp._phase2, without the certificate
     st = S32.replace(certificate_tol=0.0)
     last = lambda t: jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), t)  # noqa: E731
@@ -531,6 +532,8 @@ def test_stalled_lanes_stop_without_changing_results():
     on, off = run(core, st), run(core, st.replace(stop_stalled=False))
     stalled = np.asarray(on.cert)
     assert stalled.sum() >= 4 and not np.asarray(off.cert).any()
+    # ... and among them lanes the complete solve above sends to its elastic phase (so its comparison covers stalls)
+    assert stalled[np.asarray(on_info_status) != socp.Status.CONVERGED].sum() >= 4
     assert not np.asarray(off.done)[stalled].any()  # without the stop they run to the end of the loop
     for f in ("a", "s", "z", "steps"):
         np.testing.assert_array_equal(np.asarray(getattr(on, f)), np.asarray(getattr(off, f)), err_msg=f)
