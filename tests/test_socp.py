@@ -539,6 +539,48 @@ def test_stalled_lanes_stop_without_changing_results():
         np.testing.assert_array_equal(np.asarray(getattr(on, f)), np.asarray(getattr(off, f)), err_msg=f)
 
 
+# Float32 benchmark QPs (random_problems.sample_allocation, keys of PRNGKey(0) split 65536
+# ways, polyhedral) whose elastic lanes ran 20-40 iterations in the benchmark's batch of
+# 65536 without elastic_dual_tol, and 16097, whose elastic solution there was 793x off.
+_DUAL_FLOOR_LANES = [510, 5860, 6787, 9312, 12408, 16629, 19138, 23355, 25217, 28979, 31655, 32612, 34314, 38474,
+                     44143, 45878, 46361, 47769, 50775, 58039, 64336, 64647, 16097]
+
+
+def test_float32_elastic_phase_stops_at_its_dual_floor():
+    """SolverSettings.elastic_dual_tol (1e-2 in F32): the float32 elastic phase tests its
+    dual residual at 1e-2, the floor its Newton solve reaches with the large multipliers of
+    the penalty, instead of iterating on (and degrading) once gap and primal residual are
+    met. On those lanes: every elastic solution within 1e-4 (relative merit) of Clarabel's
+    solution of the same elastic problem, INFEASIBLE where Clarabel's least-squares wrench
+    residual is clearly above infeasible_tol, and never more iterations than without it
+    (fewer in all)."""
+    keys = jax.random.split(jax.random.PRNGKey(0), 65536)[np.array(_DUAL_FLOOR_LANES)]
+    progs = jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32))(keys)
+    poly = jax.vmap(lambda p: rp.polyhedral_outer(p, DIMS)[0])(progs)
+    pdims = rp.polyhedral_outer(jax.tree.map(lambda a: a[0], progs), DIMS)[1]
+    elim = jax.vmap(rp.wrench_elimination)(poly.A, poly.b)
+    assert S32.elastic_dual_tol == 1e-2
+    runs = {}
+    for name, st in (("default", S32), ("without", S32.replace(elastic_dual_tol=None))):
+        x, info = jax.jit(lambda pb, st=st: socp.solve_batch(pb, pdims, elim=elim, settings=st.replace(iterations=14),
+                                                             chunk=8))(poly)
+        runs[name] = np.asarray(x, np.float64), np.asarray(info.status), np.asarray(info.iterations)
+    x, status, iters = runs["default"]
+    rho = S32.elastic_penalty
+    for i in range(len(_DUAL_FLOOR_LANES)):
+        p = jax.tree.map(lambda a: np.asarray(a[i], np.float64), poly)
+        elastic = socp.ConeProgram(P=p.P + rho * p.A.T @ p.A, q=p.q - rho * p.A.T @ p.b, A=np.zeros((0, p.P.shape[0])),
+                                   b=np.zeros(0), G=p.G, h=p.h)
+        xr, st = clarabel_solve(elastic, pdims)
+        assert st == "Solved", (i, st)
+        merit = lambda v: objective(p, v) + 0.5 * rho * np.sum((p.A @ v - p.b) ** 2)  # noqa: E731
+        assert merit(x[i]) - merit(xr) <= 1e-4 * max(1.0, abs(merit(xr))), (i, merit(x[i]), merit(xr))
+        if np.linalg.norm(p.A @ xr - p.b) > 2 * S32.infeasible_tol:
+            assert status[i] == socp.Status.INFEASIBLE, i
+    without = runs["without"][2]
+    assert np.all(iters <= without) and iters.sum() < 0.8 * without.sum(), (iters, without)
+
+
 def test_warm_start_and_closed_form_elimination():
     """Next control step (wrench moved ~1 %), warm from the previous solution, with the
     closed-form squeeze-mode null space: same answer as a cold Householder solve, fewer iterations."""

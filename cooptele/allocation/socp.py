@@ -218,6 +218,17 @@ class SolverSettings:
         after a median of 8 (polyhedral) / 7 (SOCP) iterations instead of 10 / 12
         at session 8's 1e-6 (float64), with the same statuses and solutions
         (experiments/certificate_margin.py, docs/results/issue3/session9/certificate_margin_*.json).
+      elastic_dual_tol: ``dual_tol`` of the elastic phase (None: the main phase's). 1e-2 in
+        ``F32``: there the penalty on an infeasible wrench makes the multipliers large
+        (z ~ rho |A x - b|), and once the gap is small the float32 Newton solve no longer
+        lowers the relative dual residual, which hovers at 1e-4 .. 1e-2 while x is fixed
+        to 6-7 digits, then grows as the gap shrinks on, until the step is rejected or the
+        cap: the lane held its buffer open for nothing and could end on a degraded iterate.
+        On the 65536 benchmark problems (float32, polyhedral) the elastic lanes' merit
+        against a float64 reference is the same or better (worst lane 793x off -> 3e-4),
+        one status changes (MAX_ITER -> INFEASIBLE, that lane), and one buffer of all
+        elastic lanes runs 13 iterations instead of 40 (SOCP: unchanged, 15)
+        (experiments/elastic_dual_floor.py, docs/results/issue3/session11/).
       elastic_certificate_tol: the same test in the elastic phase, whose problem
         is infeasible only if the cones alone are; kept tight there (1e-6 / 1e-4 in
         ``F32``): at 1e-3 it stopped elastic lanes whose cones can be met.
@@ -256,6 +267,7 @@ class SolverSettings:
     fused_linear: bool = static_field(default=False)
     certificate_tol: float = static_field(default=1e-3)
     elastic_certificate_tol: float = static_field(default=1e-6)
+    elastic_dual_tol: float | None = static_field(default=None)
     kernel: str = static_field(default="xla")
     kernel_lanes: int = static_field(default=16)
     kernel_warps: int = static_field(default=4)
@@ -277,7 +289,7 @@ class SolverSettings:
 
 F64 = SolverSettings()
 F32 = SolverSettings(iterations=20, tol=1e-4, elastic_penalty=1e4, infeasible_tol=1e-2, kappa=1e-4, elastic_certificate_tol=1e-4,
-                     refine_predictor=True)
+                     refine_predictor=True, elastic_dual_tol=1e-2)
 
 
 @pytree_dataclass
@@ -1291,7 +1303,8 @@ def _phase2(prog, elim, sol1, dims, settings, active=None):
     CPU the dense core measured faster: docs/performance.md, session 7). active: lanes
     to solve (the others start done); with it the loop exits early."""
     lay, degree = _layout_internal(dims), dims.degree
-    run_st = settings.replace(certificate_tol=settings.elastic_certificate_tol)
+    run_st = settings.replace(certificate_tol=settings.elastic_certificate_tol,
+                              dual_tol=settings.dual_tol if settings.elastic_dual_tol is None else settings.elastic_dual_tol)
     run_st = run_st if settings.kernel_elastic else run_st.replace(kernel="xla")  # see kernel_elastic
     core = _elastic(prog, elim, settings.elastic_penalty, None if lay[2] else dims)
     it = _cold_start(core, lay)
