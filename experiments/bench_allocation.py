@@ -120,7 +120,8 @@ def main(argv=None):
                          "elastic rows); several: the first plain, a later 'off' with the suffix _dense ('on': _blocks)")
     ap.add_argument("--defaults", choices=["current", "session10", "session9", "session8", "session7"], nargs="+", default=["current"],
                     help="ours: the solver settings' defaults; session10 = those before session 11 (the float32 "
-                         "elastic phase's dual residual at tol: elastic_dual_tol None), session9 = those before session 10 "
+                         "elastic phase's dual residual at tol: elastic_dual_tol None; no backtracking after a "
+                         "rejected step on second-order cones: backtrack ()), session9 = those before session 10 "
                          "(also stalled lanes not stopped: stop_stalled off), session8 = those before session 9 (also the main phase's "
                          "certificate at 1e-6 in float64, 1e-4 in float32), session7 = those before session 8 (also "
                          "CVXOPT's cold start, compact_after 8, the predictor solve refined), for an A/B in one run; several: "
@@ -188,8 +189,9 @@ def main(argv=None):
     args.blocks = list(dict.fromkeys(args.blocks))  # a repeated entry would overwrite its own names
     kel_modes = list(dict.fromkeys(args.kernel_elastic)) if args.kernel != "xla" else ["off"]
     args.defaults = list(dict.fromkeys(args.defaults))
-    cert8 = dict(certificate_tol=1e-6 if f64 else 1e-4, stop_stalled=False, elastic_dual_tol=None)
-    starts = {"current": {}, "session10": dict(elastic_dual_tol=None), "session9": dict(stop_stalled=False, elastic_dual_tol=None),
+    s10 = dict(elastic_dual_tol=None, backtrack=())
+    cert8 = dict(certificate_tol=1e-6 if f64 else 1e-4, stop_stalled=False, **s10)
+    starts = {"current": {}, "session10": s10, "session9": dict(stop_stalled=False, **s10),
               "session8": cert8,
               "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True, **cert8)}
     for el, cs in ((e, c) for e in args.elimination for c in args.defaults):

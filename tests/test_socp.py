@@ -458,6 +458,8 @@ def test_pallas_settings_are_checked():
         socp.F64.replace(kernel_lanes=12)
     with pytest.raises(ValueError, match="kernel_warps must be a power of two"):
         socp.F64.replace(kernel_warps=3)
+    with pytest.raises(ValueError, match=r"backtrack must hold step fractions in \(0, 1\)"):
+        socp.F64.replace(backtrack=(0.5, 1.0))
 
 
 def test_cold_starts_agree():
@@ -509,19 +511,24 @@ def test_stalled_lanes_stop_without_changing_results():
     """socp._stop_if_stalled: a lane whose step is rejected (and that is not converged)
     stops at once instead of recomputing the same rejected step until the loop ends.
     On 512 float32 benchmark SOCPs (where lanes stall most; straggler and elastic
-    buffers of 32 lanes) every output is bitwise the one without it; the mechanism
-    does fire (the elastic phase on all lanes: some lanes stop stalled). The kernel
-    path stops them alike (test_pallas_kernel_equals_xla_path)."""
+    buffers of 32 lanes) every output is bitwise the one without it, with and without
+    backtracking; the mechanism does fire (the elastic phase on all lanes: some lanes
+    stop stalled). That part runs without backtracking (``backtrack=()``), which
+    rescues most of these SOC steps and leaves too few stalls to test the stop on. The kernel path stops them alike
+    (test_pallas_kernel_equals_xla_path)."""
     dims = DIMS
+    s32 = S32.replace(backtrack=())
     progs = jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32))(jax.random.split(jax.random.PRNGKey(0), 512))
     elim = jax.vmap(rp.wrench_elimination)(progs.A, progs.b)
-    on, off = [jax.jit(lambda pb, s=S32.replace(stop_stalled=f): socp.solve_batch(pb, dims, elim=elim, settings=s, chunk=8))(progs)
-               for f in (True, False)]
-    for a, b in zip(jax.tree.leaves(on), jax.tree.leaves(off)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    for base in (S32, s32):  # the default (with backtracking) too
+        on, off = [jax.jit(lambda pb, s=base.replace(stop_stalled=f): socp.solve_batch(pb, dims, elim=elim, settings=s,
+                                                                                      chunk=8))(progs)
+                   for f in (True, False)]
+        for a, b in zip(jax.tree.leaves(on), jax.tree.leaves(off)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     on_info_status = on[1].status
     # the elastic iterations of every lane, as in socp._phase2, without the certificate
-    st = S32.replace(certificate_tol=0.0)
+    st = s32.replace(certificate_tol=0.0)
     last = lambda t: jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), t)  # noqa: E731
     prog_i, el = socp._prepare(last(progs), dims, last(elim))
     idims = socp._internal_dims(dims)
@@ -579,6 +586,46 @@ def test_float32_elastic_phase_stops_at_its_dual_floor():
             assert status[i] == socp.Status.INFEASIBLE, i
     without = runs["without"][2]
     assert np.all(iters <= without) and iters.sum() < 0.8 * without.sum(), (iters, without)
+
+
+# Float32 benchmark SOCPs (keys of PRNGKey(0) split 8192 ways) that the complete solve left
+# unconverged without backtracking (a step rounded onto a second-order cone's boundary) and
+# converges with it.
+_BACKTRACK_LANES = [117, 149, 249, 363, 415, 501, 666, 685, 926, 1212, 1311, 1326, 1397, 1401, 1413, 1512, 1561, 1826,
+                    2059, 2061, 2289, 2509, 2544, 2768, 2829, 3129, 3277, 3313, 3371, 3679, 3748, 3799, 3898, 4208,
+                    4364, 4481, 4560, 4816, 5100, 5187, 5341, 5364, 5365, 5375, 5377, 5425, 5465, 5561, 5584, 5678,
+                    6135, 6204, 6464, 6650, 6658, 6704, 7015, 7025, 7161, 7408, 7661, 7701, 7706, 7828]
+
+
+def test_backtracking_on_second_order_cones_recovers_float32_lanes():
+    """SolverSettings.backtrack: a step rejected because it rounds onto a second-order
+    cone's boundary is retried shorter instead of stalling the lane. On those float32
+    lanes, with it (the default) at least 90 % converge (all in the benchmark's batch), to
+    Clarabel's objective within 1e-4 (relative to the size of its terms) and the cones met
+    to 1e-4; without it (backtrack=())
+    most do not."""
+    keys = jax.random.split(jax.random.PRNGKey(0), 8192)[np.array(_BACKTRACK_LANES)]
+    progs = jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32))(keys)
+    elim = jax.vmap(rp.wrench_elimination)(progs.A, progs.b)
+    assert S32.backtrack
+    run = lambda st: jax.jit(lambda pb: socp.solve_batch(pb, DIMS, elim=elim, settings=st, chunk=8))(progs)  # noqa: E731
+    x, info = run(S32)
+    _, off = run(S32.replace(backtrack=()))
+    conv = np.asarray(info.status) == socp.Status.CONVERGED
+    # float32 round-off depends on the compiled batch: a lane or two may still stall here
+    assert conv.mean() >= 0.9, np.asarray(info.status)
+    assert np.sum(np.asarray(off.status) == socp.Status.CONVERGED) <= len(_BACKTRACK_LANES) // 2
+    x = np.asarray(x, np.float64)
+    for i in np.flatnonzero(conv):
+        p = jax.tree.map(lambda a: np.asarray(a[i], np.float64), progs)
+        xr, st = clarabel_solve(p, DIMS)
+        assert st == "Solved", (i, st)
+        fr = objective(p, xr)
+        # relative to the size of its terms: on these lanes 0.5 f^T P f and q^T f (~ hundreds) nearly cancel
+        scale = max(1.0, abs(fr), 0.5 * xr @ p.P @ xr, abs(p.q @ xr))
+        assert abs(objective(p, x[i]) - fr) <= 1e-4 * scale, (i, objective(p, x[i]), fr, scale)
+        assert float(socp.cone_violation(p.h - p.G @ x[i], DIMS)) <= _VIOL_F32, i
+        assert np.linalg.norm(p.A @ x[i] - p.b) <= _VIOL_F32 * 10, i
 
 
 def test_warm_start_and_closed_form_elimination():

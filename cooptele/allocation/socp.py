@@ -193,6 +193,18 @@ class SolverSettings:
         recomputing the same rejected step until the loop ends and holding its
         buffer or tile open. Changes no output (test_stalled_lanes_stop_without_changing_results);
         on by default (off: session 9's behaviour, for benchmarks).
+      backtrack: with second-order cones (the XLA path), a step that is rejected because
+        it rounds onto a cone's boundary (or overflows) is retried at these fractions of
+        its length along the same direction (no new solve); the first strictly inside K
+        is taken, and only when all fail is the step rejected (and the lane stalled). In
+        float32, without it, a lane whose step rounds onto a joint or thrust cone stalled
+        there with the gap at 1e-3 .. 1e-2 and ended MAX_ITER (or INFEASIBLE) from the
+        elastic phase although its problem is feasible. On the 8192 benchmark SOCPs
+        (float32) such lanes 73 -> 20, false INFEASIBLE 15 -> 8, no false convergence,
+        max cone violation of the converged lanes 3.5e-4 -> 6.5e-5; in float64 no lane
+        changes (experiments/backtrack_soc.py, docs/results/issue3/session11/). () turns it
+        off (session 10's behaviour). QPs (linear cones only) never take it (the fused QP
+        kernel would need the same change to stay equal to the XLA path).
       compact_after: with L >= 8 lanes, the main phase runs this many iterations on
         every lane; the lanes still unconverged then (stragglers) are gathered into
         buffers of ceil(compact_fraction * L) lanes that finish the remaining
@@ -275,10 +287,13 @@ class SolverSettings:
     cold_start: str = static_field(default="particular")
     refine_predictor: bool = static_field(default=False)
     stop_stalled: bool = static_field(default=True)
+    backtrack: tuple[float, ...] = static_field(default=(0.5, 0.1))
 
     def __post_init__(self):
         if self.cold_start not in ("particular", "lstsq"):
             raise ValueError(f"SolverSettings.cold_start must be 'particular' or 'lstsq', got {self.cold_start!r}")
+        if not all(0.0 < f < 1.0 for f in self.backtrack):
+            raise ValueError(f"SolverSettings.backtrack must hold step fractions in (0, 1), got {self.backtrack!r}")
         if self.kernel not in ("xla", "pallas"):
             raise ValueError(f"SolverSettings.kernel must be 'xla' or 'pallas', got {self.kernel!r}")
         if self.kernel_lanes < 1 or self.kernel_lanes & (self.kernel_lanes - 1):
@@ -1043,6 +1058,27 @@ def _run_lin(core, it, degree, settings, n_iter, refine, early_exit):
     return it, (st["rx"], st["rz"], st["gap"])
 
 
+def _backtrack(it, new, ok, lay, factors):
+    """Where the step to ``new`` is rejected (ok False: it rounds onto a cone's boundary or
+    overflows), try the shorter steps it + f (new - it), f in ``factors`` in turn, and take
+    the first that lies strictly inside K; (new, ok) updated. Same direction, no new solve.
+    Skipped (lax.cond) when no running lane was rejected, the common case."""
+    if not factors:
+        return new, ok
+
+    def retry(c):
+        new, ok = c
+        for f in factors:
+            cand = new.replace(a=it.a + f * (new.a - it.a), s=it.s + f * (new.s - it.s), z=it.z + f * (new.z - it.z))
+            ok_c = _inside(cand.s, lay) & _inside(cand.z, lay) & jnp.all(jnp.isfinite(cand.a), axis=0)
+            take = ~ok & ok_c
+            new = jax.tree.map(lambda c, n: jnp.where(take, c, n), cand, new)
+            ok = ok | ok_c
+        return new, ok
+
+    return lax.cond(jnp.any(~ok & ~it.done), retry, lambda c: c, (new, ok))
+
+
 def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, early_exit=False):
     """n_iter steps in lax.scan; a lane freezes (jnp.where) once converged.
 
@@ -1077,6 +1113,8 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
         # A step that rounds onto the cone boundary (or overflows) is rejected; such
         # a lane is accepted if it meets tol with the gap relative to the full objective.
         ok = _inside(new.s, lay) & _inside(new.z, lay) & jnp.all(jnp.isfinite(new.a), axis=0)
+        if kappa is None and lay[2]:
+            new, ok = _backtrack(it, new, ok, lay, settings.backtrack)
         keep = it.done | ~ok
         new = jax.tree.map(lambda n, o: jnp.where(keep, o, n), new, it)
         if kappa is None:
