@@ -582,6 +582,7 @@ def test_float32_elastic_phase_stops_at_its_dual_floor():
         assert st == "Solved", (i, st)
         merit = lambda v: objective(p, v) + 0.5 * rho * np.sum((p.A @ v - p.b) ** 2)  # noqa: E731
         assert merit(x[i]) - merit(xr) <= 1e-4 * max(1.0, abs(merit(xr))), (i, merit(x[i]), merit(xr))
+        assert float(socp.cone_violation(p.h - p.G @ x[i], pdims)) <= _VIOL_F32, i  # a lower merit is no cheat
         if np.linalg.norm(p.A @ xr - p.b) > 2 * S32.infeasible_tol:
             assert status[i] == socp.Status.INFEASIBLE, i
     without = runs["without"][2]
@@ -621,7 +622,8 @@ def test_backtracking_on_second_order_cones_recovers_float32_lanes():
         xr, st = clarabel_solve(p, DIMS)
         assert st == "Solved", (i, st)
         fr = objective(p, xr)
-        # relative to the size of its terms: on these lanes 0.5 f^T P f and q^T f (~ hundreds) nearly cancel
+        # relative to the size of its terms (as the solver's own gap test): on these lanes 0.5 f^T P f and
+        # q^T f (~ hundreds) nearly cancel, and 2 of the 64 miss 1e-4 relative to |f*| (test_float32's scale)
         scale = max(1.0, abs(fr), 0.5 * xr @ p.P @ xr, abs(p.q @ xr))
         assert abs(objective(p, x[i]) - fr) <= 1e-4 * scale, (i, objective(p, x[i]), fr, scale)
         assert float(socp.cone_violation(p.h - p.G @ x[i], DIMS)) <= _VIOL_F32, i
