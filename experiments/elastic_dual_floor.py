@@ -57,8 +57,7 @@ def _elastic_stops(progs, dims, settings):
         prog_i, el = socp._prepare(last(pb), dims, last(elim))
         idims = socp._internal_dims(dims)
         lay = socp._layout_internal(idims)
-        dual = settings.dual_tol if settings.elastic_dual_tol is None else settings.elastic_dual_tol
-        st = settings.replace(certificate_tol=settings.elastic_certificate_tol, dual_tol=dual)
+        st = socp.elastic_run_settings(settings)
         core = socp._elastic(prog_i, el, settings.elastic_penalty, None if lay[2] else idims)
         it, _ = socp._run(core, socp._cold_start(core, lay), lay, idims.degree, st, settings.elastic_iterations,
                           refine=True, early_exit=True)

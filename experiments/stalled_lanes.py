@@ -38,7 +38,7 @@ def _elastic_run(progs, dims, settings, flag, rp, socp):
     prog_i, el = socp._prepare(last(progs), dims, last(elim))
     idims = socp._internal_dims(dims)
     lay = socp._layout_internal(idims)
-    st = settings.replace(certificate_tol=settings.elastic_certificate_tol, stop_stalled=flag)
+    st = socp.elastic_run_settings(settings).replace(stop_stalled=flag)
     core = socp._elastic(prog_i, el, settings.elastic_penalty, None if lay[2] else idims)
     it, _ = socp._run(core, socp._cold_start(core, lay), lay, idims.degree, st, settings.elastic_iterations,
                       refine=True, early_exit=True)

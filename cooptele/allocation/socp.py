@@ -1333,6 +1333,17 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None)
     return sol, elim
 
 
+def elastic_run_settings(settings):
+    """The settings the elastic phase's iterations run under, derived from the solve's.
+
+    The certificate test at ``elastic_certificate_tol``, the dual test at
+    ``elastic_dual_tol`` (when set), and the XLA path unless ``kernel_elastic``.
+    Experiment scripts that run the elastic iterations alone use this too."""
+    dual = settings.dual_tol if settings.elastic_dual_tol is None else settings.elastic_dual_tol
+    run_st = settings.replace(certificate_tol=settings.elastic_certificate_tol, dual_tol=dual)
+    return run_st if settings.kernel_elastic else run_st.replace(kernel="xla")  # see kernel_elastic
+
+
 def _phase2(prog, elim, sol1, dims, settings, active=None):
     """Elastic re-solve of lanes the main phase left unconverged (converged lanes kept).
 
@@ -1341,9 +1352,7 @@ def _phase2(prog, elim, sol1, dims, settings, active=None):
     CPU the dense core measured faster: docs/performance.md, session 7). active: lanes
     to solve (the others start done); with it the loop exits early."""
     lay, degree = _layout_internal(dims), dims.degree
-    run_st = settings.replace(certificate_tol=settings.elastic_certificate_tol,
-                              dual_tol=settings.dual_tol if settings.elastic_dual_tol is None else settings.elastic_dual_tol)
-    run_st = run_st if settings.kernel_elastic else run_st.replace(kernel="xla")  # see kernel_elastic
+    run_st = elastic_run_settings(settings)
     core = _elastic(prog, elim, settings.elastic_penalty, None if lay[2] else dims)
     it = _cold_start(core, lay)
     if active is not None:
