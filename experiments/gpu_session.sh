@@ -29,6 +29,9 @@
 #   bash experiments/gpu_session.sh M   # the very shortest: stage J at batch 65536 only, 2 repeats (~2 min)
 #   bash experiments/gpu_session.sh N   # session 11: stage M against session 10's defaults (--defaults current
 #                                       # session10: the float32 elastic phase's dual test at tol), ~3 min
+#   bash experiments/gpu_session.sh O   # session 12: stage L's first run alone, 2 repeats: the default (kernel main
+#                                       # phase, XLA elastic phase) against the blocked elastic kernel, with qpax,
+#                                       # batch 65536 (~4 min)
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
@@ -98,6 +101,10 @@ elif [ "$stage" = N ]; then  # session 11: stage M against session 10's defaults
   run 260 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 2 --interleave \
       --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --defaults current session10 \
       --out "$OUT/bench_allocation_gpu_f32_kernel_dualfloor_65536.json"
+elif [ "$stage" = O ]; then  # session 12: stage L's first run, 2 repeats
+  run 280 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 2 --interleave \
+      --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 \
+      --kernel-elastic off on --blocks on --out "$OUT/bench_allocation_gpu_f32_kernel_elastic.json"
 elif [ "$stage" = K ]; then  # session 9: the default kernel configuration with qpax and the XLA path, then the
   # same with XLA's command buffers (CUDA graphs) extended to while loops and conditionals: the elastic phase runs
   # on the XLA path, whose per-iteration kernel launches may bound it at these small buffers
