@@ -270,6 +270,58 @@ def main(argv=None):
                 "tolerance": 1e-9,
             }
 
+    dev = jax.devices()[0]
+
+    def _write(complete):
+        """The JSON report of the results so far (after each solver, so a run cut short keeps them)."""
+        report = {
+            "complete": complete,  # False: written after a solver, before the run ended
+            "benchmark": "force allocation, n=9 p=6; SOCP 15 lin + (4,)*6 + (3,)*6; polyhedral 8-facet outer: 111 lin",
+            "device_kind": dev.device_kind,
+            "platform": dev.platform,
+            "cpu_count": os.cpu_count(),
+            "devices": n_dev,
+            "sharded": bool(args.shard),
+            "host": platform.processor() or platform.machine(),
+            "precision": args.precision,
+            "tolerance": tol,
+            "tolerance_ours": settings.tol,
+            "certificate_tol_ours": settings.certificate_tol,
+            "ours": {
+                "iterations": settings.iterations,
+                "elastic_iterations": settings.elastic_iterations,
+                "chunk": chunk,
+                "buffer": args.buffer or (4 * chunk if chunk else None),  # solve_batch's default
+                "compact_after": settings.compact_after,
+                "cold_start": settings.cold_start,
+                "defaults": {cs: dict(starts[cs], names="plain" if cs == args.defaults[0] else "suffix _" + cs)
+                             for cs in args.defaults},
+                "fused_linear": settings.fused_linear,
+                "elimination": {el: ("random_problems.wrench_elimination" if el == "closed" else "socp Householder QR")
+                                + ", in the timed call; solver names " + ("plain" if el == args.elimination[0] else "suffix _" + el)
+                                for el in args.elimination},
+                "kernel": args.kernel,
+                "kernel_lanes": args.kernel_lanes,
+                "kernel_warps": args.kernel_warps,
+                "kernel_elastic": args.kernel_elastic,
+                "blocks": args.blocks,
+                "criterion": "relative: dual, primal residual and gap <= tol (see socp._converged)",
+            },
+            "qpax": {"backend": "explicit", "max_iter": args.qpax_max_iter, "criterion": "absolute |KKT|_inf <= tol"},
+            "jaxopt_osqp": {"maxiter": args.osqp_maxiter, "max_batch": args.osqp_max_batch},
+            "timing": f"median of {args.repeats} calls after one warm-up (compile) call; block_until_ready"
+                      + ("; the solvers called in alternation, one call each per round, odd rounds in reverse order"
+                         if args.interleave else ""),
+            "versions": {k: _version(k) for k in ("jax", "jaxlib", "qpax", "jaxopt", "clarabel", "numpy")},
+            "python": sys.version.split()[0],
+            "notes": notes,
+            "results": results,
+        }
+        os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+        with open(args.out, "w") as f:
+            json.dump(report, f, indent=2)
+        print(f"wrote {args.out}" + ("" if complete else " (partial)"), flush=True)
+
     pre = {}
     if args.interleave:
         for b in args.batches:
@@ -282,6 +334,7 @@ def main(argv=None):
                     t0 = time.perf_counter()
                     jax.block_until_ready(fn(d))
                     times[nm].append(time.perf_counter() - t0)
+                    print(f"  round {r} {nm:12s} batch {b:6d}: {b / times[nm][-1]:10.0f} solves/s", flush=True)
             for nm in live:
                 pre[(nm, b)] = (times[nm], outs[nm])
             del live, outs
@@ -331,54 +384,9 @@ def main(argv=None):
             )
             entry["accuracy_vs_clarabel"]["clarabel_solved"] = int(sum(s == "Solved" for _, s in refs[kind][:na]))
         results[name] = entry
+        _write(False)
 
-    dev = jax.devices()[0]
-    report = {
-        "benchmark": "force allocation, n=9 p=6; SOCP 15 lin + (4,)*6 + (3,)*6; polyhedral 8-facet outer: 111 lin",
-        "device_kind": dev.device_kind,
-        "platform": dev.platform,
-        "cpu_count": os.cpu_count(),
-        "devices": n_dev,
-        "sharded": bool(args.shard),
-        "host": platform.processor() or platform.machine(),
-        "precision": args.precision,
-        "tolerance": tol,
-        "tolerance_ours": settings.tol,
-        "certificate_tol_ours": settings.certificate_tol,
-        "ours": {
-            "iterations": settings.iterations,
-            "elastic_iterations": settings.elastic_iterations,
-            "chunk": chunk,
-            "buffer": args.buffer or (4 * chunk if chunk else None),  # solve_batch's default
-            "compact_after": settings.compact_after,
-            "cold_start": settings.cold_start,
-            "defaults": {cs: dict(starts[cs], names="plain" if cs == args.defaults[0] else "suffix _" + cs)
-                         for cs in args.defaults},
-            "fused_linear": settings.fused_linear,
-            "elimination": {el: ("random_problems.wrench_elimination" if el == "closed" else "socp Householder QR")
-                            + ", in the timed call; solver names " + ("plain" if el == args.elimination[0] else "suffix _" + el)
-                            for el in args.elimination},
-            "kernel": args.kernel,
-            "kernel_lanes": args.kernel_lanes,
-            "kernel_warps": args.kernel_warps,
-            "kernel_elastic": args.kernel_elastic,
-            "blocks": args.blocks,
-            "criterion": "relative: dual, primal residual and gap <= tol (see socp._converged)",
-        },
-        "qpax": {"backend": "explicit", "max_iter": args.qpax_max_iter, "criterion": "absolute |KKT|_inf <= tol"},
-        "jaxopt_osqp": {"maxiter": args.osqp_maxiter, "max_batch": args.osqp_max_batch},
-        "timing": f"median of {args.repeats} calls after one warm-up (compile) call; block_until_ready"
-                  + ("; the solvers called in alternation, one call each per round, odd rounds in reverse order"
-                     if args.interleave else ""),
-        "versions": {k: _version(k) for k in ("jax", "jaxlib", "qpax", "jaxopt", "clarabel", "numpy")},
-        "python": sys.version.split()[0],
-        "notes": notes,
-        "results": results,
-    }
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as f:
-        json.dump(report, f, indent=2)
-    print(f"wrote {args.out}")
+    _write(True)
 
 
 if __name__ == "__main__":

@@ -53,7 +53,7 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONUNBUFFERED=1 JAX_PLATFORMS=cuda XLA_PYTHON_CLIENT_PREALLOCATE=false
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu_$stage.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$OUT/gpu_$stage.txt"
-run() { local t=$1; shift; echo "== $*"; timeout "$t" "$@" 2>&1 | grep -v -i warn | tail -40; echo "rc=${PIPESTATUS[0]}"; }
+run() { local t=$1; shift; echo "== $*"; timeout "$t" "$@" 2>&1 | grep -v -i warn | tail -80; echo "rc=${PIPESTATUS[0]}"; }
 if [ "$stage" = A ]; then
   run 200 python3 experiments/bench_allocation.py --precision f64 --batches 1 1024 8192 65536 --skip clarabel --out "$OUT/bench_allocation_gpu_f64.json"
   run 150 python3 experiments/bench_allocation.py --precision f32 --batches 1 1024 8192 65536 --skip clarabel --out "$OUT/bench_allocation_gpu_f32.json"
