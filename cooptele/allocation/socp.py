@@ -1618,7 +1618,9 @@ def solve(
     Under ``jax.vmap`` the forward solve has its own batching rule
     (``jax.custom_batching.custom_vmap``): the batch becomes the lane axis, as in
     :func:`solve_batch` without chunks, so stragglers and the elastic phase run
-    on gathered buffers only. Write the flight for one sample and vmap it.
+    on gathered buffers only. Write the flight for one sample and vmap it, once:
+    under a second vmap the rule's branches (the backtracking's ``lax.cond``)
+    become selects that run both sides, so flatten several batch axes into one.
     """
     out = _solve_lanes(_lanes(prog), dims, None if x0 is None else x0[..., None], None if elim is None else _lanes(elim), settings)
     return _unlanes(out)
