@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 
 import jax
 import jax.numpy as jnp
@@ -33,6 +32,7 @@ jax.config.update("jax_enable_x64", True)
 
 from cooptele.allocation import random_problems as rp  # noqa: E402
 from cooptele.allocation import socp  # noqa: E402
+from cooptele.fileio import write_json  # noqa: E402
 
 
 def main(argv=None):
@@ -83,10 +83,7 @@ def main(argv=None):
             rows.append(row)
     out = dict(benchmark="backtrack_soc", rows=rows, versions={"jax": jax.__version__}, seed=args.seed,
                backtrack=list(socp.SolverSettings().backtrack))
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as f:
-        json.dump(out, f, indent=1)
-    print("wrote", args.out)
+    write_json(args.out, out, indent=1)
 
 
 if __name__ == "__main__":

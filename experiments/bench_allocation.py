@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.metadata as md
-import json
 import os
 import platform
 import sys
@@ -41,6 +40,7 @@ from cooptele.allocation import clarabel_ref
 
 from cooptele.allocation import random_problems as rp
 from cooptele.allocation import socp
+from cooptele.fileio import write_json
 
 
 def _version(name):
@@ -317,10 +317,7 @@ def main(argv=None):
             "notes": notes,
             "results": results,
         }
-        os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump(report, f, indent=2)
-        print(f"wrote {args.out}" + ("" if complete else " (partial)"), flush=True)
+        write_json(args.out, report, indent=2, label="" if complete else " (partial)")
 
     pre = {}
     if args.interleave:

@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from cooptele.fileio import write_json
 
 
 def main(argv=None):
@@ -95,10 +96,7 @@ def main(argv=None):
                                  "converged_lanes": int(conv.sum()), "converged_ratio_min_over_k": conv_min,
                                  "ratio_after_k_iterations": margin, "effect": effect}
         print(name, "converged ratio min over k", conv_min, json.dumps(effect), flush=True)
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as f:
-        json.dump(out, f, indent=2)
-    print("wrote", args.out)
+    write_json(args.out, out, indent=2)
 
 
 if __name__ == "__main__":

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 
 import jax
 import jax.numpy as jnp
@@ -46,6 +45,7 @@ jax.config.update("jax_enable_x64", True)  # float64 reference in the same proce
 
 from cooptele.allocation import random_problems as rp  # noqa: E402
 from cooptele.allocation import socp  # noqa: E402
+from cooptele.fileio import write_json  # noqa: E402
 
 
 def _elastic_stops(progs, dims, settings):
@@ -143,10 +143,7 @@ def main(argv=None):
             rows.append(row)
     out = dict(benchmark="elastic_dual_floor", precision="f32", tol=base.tol, cap=int(base.elastic_iterations),
                elastic_penalty=rho, rows=rows, versions={"jax": jax.__version__}, seed=args.seed)
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as f:
-        json.dump(out, f, indent=1)
-    print("wrote", args.out)
+    write_json(args.out, out, indent=1)
 
 
 if __name__ == "__main__":

@@ -15,12 +15,13 @@ Usage: JAX_PLATFORMS=cpu .venv/bin/python experiments/profile_allocation_phases.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 
 import jax
 import numpy as np
+
+from cooptele.fileio import write_json
 
 
 def main(argv=None):
@@ -72,10 +73,7 @@ def main(argv=None):
         print(f"{k:34s} {r['us_per_problem']:6.1f} us/problem  {r['solves_per_s']:8.0f}/s", flush=True)
     out = {"batch": B, "chunk": 8, "tolerance": st.tol, "device_kind": jax.devices()[0].device_kind,
            "cpu_count": os.cpu_count(), "jax": jax.__version__, "rows": rows}
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as f:
-        json.dump(out, f, indent=2)
-    print("wrote", args.out)
+    write_json(args.out, out, indent=2)
 
 
 if __name__ == "__main__":

@@ -24,11 +24,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from cooptele.fileio import write_json
 
 
 def _elastic_run(progs, dims, settings, flag, rp, socp):
@@ -100,10 +101,7 @@ def main(argv=None):
                 print(json.dumps(row))
     out = dict(benchmark="stalled_lanes", cap=int(base.elastic_iterations), rows=rows,
                versions={"jax": jax.__version__}, seed=args.seed)
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as f:
-        json.dump(out, f, indent=1)
-    print("wrote", args.out)
+    write_json(args.out, out, indent=1)
 
 
 if __name__ == "__main__":

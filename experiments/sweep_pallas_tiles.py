@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from cooptele.fileio import write_json
 
 
 def main(argv=None):
@@ -79,10 +80,7 @@ def main(argv=None):
     out = {"device_kind": dev.device_kind, "platform": dev.platform, "jax": jax.__version__,
            "precision": args.precision, "batch": args.batch, "kernel_elastic": args.kernel_elastic,
            "tolerance": base.tol, "rows": rows}
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as f:
-        json.dump(out, f, indent=2)
-    print("wrote", args.out)
+    write_json(args.out, out, indent=2)
 
 
 if __name__ == "__main__":

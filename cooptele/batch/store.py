@@ -15,20 +15,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cooptele.fileio import atomic_write_text
+
 MANIFEST = "sweep.json"
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp.{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode())
 
 
 def chunk_path(out: Path, index: int, kind: str = "chunks") -> Path:
