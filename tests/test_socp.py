@@ -756,3 +756,29 @@ def test_gradients_finite_when_active_or_infeasible():
     g = grad64()(progs, jnp.ones((progs.q.shape[0], 9)))
     for leaf in jax.tree.leaves(g):
         assert np.all(np.isfinite(np.asarray(leaf)))
+
+
+def test_float32_infeasible_is_infeasible_or_at_the_limit():
+    """What INFEASIBLE resolves in float32 (docs/modeling.md): on the benchmark's 8192 SOCPs (as
+    experiments/infeasible_margin.py), every lane the F32 defaults call INFEASIBLE keeps the cones, and
+    Clarabel (float64) finds its program infeasible, or feasible with the re-solve missing the wrench
+    by at most 1e-3 of |f_E| (the float32 re-solve's bias |nu| / rho, which a threshold on the
+    residual cannot tell from a small true miss)."""
+    keys = jax.random.split(jax.random.PRNGKey(0), 8192)
+    progs = jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32))(keys)
+    elim = jax.vmap(rp.wrench_elimination)(progs.A, progs.b)
+    _, info = jax.jit(lambda pb: socp.solve_batch(pb, DIMS, elim=elim, settings=S32, chunk=8))(progs)
+    status, wres = np.asarray(info.status), np.asarray(info.wrench_residual)
+    idx = np.flatnonzero(status == socp.Status.INFEASIBLE)
+    assert len(idx) >= 300, len(idx)  # 518 here: the benchmark draws about 6 % unreachable wrenches
+    assert np.all(np.asarray(info.cone_violation)[idx] <= _VIOL_F32)
+    at_limit = []
+    for i in idx:
+        p = jax.tree.map(lambda a: np.asarray(a[i], np.float64), progs)
+        _, st = clarabel_solve(p, DIMS)
+        if st in ("Solved", "AlmostSolved"):
+            at_limit.append(i)
+            assert wres[i] <= 1e-3 * np.linalg.norm(p.b), (i, wres[i], np.linalg.norm(p.b))
+        else:
+            assert st in ("PrimalInfeasible", "AlmostPrimalInfeasible"), (i, st)
+    assert len(at_limit) <= 0.01 * len(idx), at_limit
