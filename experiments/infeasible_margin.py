@@ -72,13 +72,15 @@ def main(argv=None):
                 st = base.replace(iterations=n_it)
                 _, info = jax.jit(lambda pb, st=st: solve(pb, st))(progs)
                 s, w = np.asarray(info.status), np.asarray(info.wrench_residual)
-                cross = {f"{a}->{b}": int(np.sum((sr == a) & (s == b))) for a in range(3) for b in range(3)
+                codes = [int(c) for c in socp.Status]  # keys "reference->this" in these int codes
+                cross = {f"{a}->{b}": int(np.sum((sr == a) & (s == b))) for a in codes for b in codes
                          if np.any((sr == a) & (s == b))}
-                groups = {"both_infeasible": (sr == 2) & (s == 2), "infeasible_where_reference_converges": (sr == 0) & (s == 2),
-                          "reference_infeasible": sr == 2}
+                ok, inf = socp.Status.CONVERGED, socp.Status.INFEASIBLE
+                groups = {"both_infeasible": (sr == inf) & (s == inf), "infeasible_where_reference_converges": (sr == ok) & (s == inf),
+                          "reference_infeasible": sr == inf}
                 row = dict(problem=kind, precision=prec, batch=args.batch, iterations=n_it, infeasible_tol=st.infeasible_tol,
                            elastic_penalty=st.elastic_penalty, statuses_reference_to_this=cross,
-                           not_converged_where_reference_converges=int(np.sum((sr == 0) & (s != 0))),
+                           not_converged_where_reference_converges=int(np.sum((sr == ok) & (s != ok))),
                            residuals={})
                 for g, m in groups.items():
                     src = wr if g == "reference_infeasible" else w
@@ -87,7 +89,7 @@ def main(argv=None):
                 # lanes the reference calls INFEASIBLE whose true distance is below the largest residual of a
                 # wrongly INFEASIBLE lane: the overlap no threshold on |A x - b| can separate
                 top = float(w[wrong].max()) if wrong.any() else 0.0
-                row["reference_infeasible_closer_than_worst_wrong"] = int(np.sum((sr == 2) & (wr <= top)))
+                row["reference_infeasible_closer_than_worst_wrong"] = int(np.sum((sr == inf) & (wr <= top)))
                 rows.append(row)
                 print(kind, prec, n_it, "not conv where ref conv", row["not_converged_where_reference_converges"],
                       "wrong INFEASIBLE", int(wrong.sum()), "max resid", top,
