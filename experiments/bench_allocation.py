@@ -116,7 +116,7 @@ def main(argv=None):
                          "one run each, the first under the plain names, a later 'on' with the suffix _kel ('off': _nokel)")
     ap.add_argument("--blocks", choices=["on", "off"], nargs="+", default=["on"],
                     help="ours: ConeDims.blocks declared (on: the elastic phase works on each row's vehicle, "
-                         "socp._BlockedG; linear cones only, the SOCP keeps dense rows) or not (off: dense 9-column "
+                         "lanes._BlockedG; linear cones only, the SOCP keeps dense rows) or not (off: dense 9-column "
                          "elastic rows); several: the first plain, a later 'off' with the suffix _dense ('on': _blocks)")
     ap.add_argument("--defaults", choices=["current", "session10", "session9", "session8", "session7"], nargs="+", default=["current"],
                     help="ours: the solver settings' defaults; session10 = those before session 11 (the float32 "

@@ -43,6 +43,7 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)  # float64 reference in the same process; f32 runs use f32 arrays
 
+from cooptele.allocation import cones  # noqa: E402
 from cooptele.allocation import random_problems as rp  # noqa: E402
 from cooptele.allocation import socp  # noqa: E402
 from cooptele.fileio import write_json  # noqa: E402
@@ -55,8 +56,8 @@ def _elastic_stops(progs, dims, settings):
     def go(pb):
         elim = jax.vmap(rp.wrench_elimination)(pb.A, pb.b)
         prog_i, el = socp._prepare(last(pb), dims, last(elim))
-        idims = socp._internal_dims(dims)
-        lay = socp._layout_internal(idims)
+        idims = cones._internal_dims(dims)
+        lay = cones._layout_internal(idims)
         st = socp.elastic_run_settings(settings)
         core = socp._elastic(prog_i, el, settings.elastic_penalty, None if lay[2] else idims)
         it, _ = socp._run(core, socp._cold_start(core, lay), lay, idims.degree, st, settings.elastic_iterations,

@@ -1,7 +1,7 @@
 """Lower the Pallas QP kernel (cooptele.allocation.pallas_qp) to Triton IR without a GPU.
 
 Checks that every operation of the kernels (main phase: 3 unknowns; elastic phase: 9, dense and
-blocked, see socp._BlockedG)
+blocked, see lanes._BlockedG)
 has a Triton lowering, in float32 and float64, against an abstract sm_90 (H100) target:
 jax.export lowers the jitted call for platform "cuda" (the export step itself then
 refuses the Triton custom call, which is expected and reported as success). PTX

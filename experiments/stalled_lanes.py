@@ -34,11 +34,12 @@ from cooptele.fileio import write_json
 
 def _elastic_run(progs, dims, settings, flag, rp, socp):
     """The elastic iterations of socp._phase2 on every lane of ``progs`` (batch-major)."""
+    from cooptele.allocation import cones
     last = lambda t: jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), t)  # noqa: E731
     elim = jax.vmap(rp.wrench_elimination)(progs.A, progs.b)
     prog_i, el = socp._prepare(last(progs), dims, last(elim))
-    idims = socp._internal_dims(dims)
-    lay = socp._layout_internal(idims)
+    idims = cones._internal_dims(dims)
+    lay = cones._layout_internal(idims)
     st = socp.elastic_run_settings(settings).replace(stop_stalled=flag)
     core = socp._elastic(prog_i, el, settings.elastic_penalty, None if lay[2] else idims)
     it, _ = socp._run(core, socp._cold_start(core, lay), lay, idims.degree, st, settings.elastic_iterations,

@@ -17,6 +17,7 @@ clarabel = pytest.importorskip("clarabel")
 from cooptele.allocation import clarabel_ref  # noqa: E402
 
 from cooptele.allocation import random_problems as rp  # noqa: E402
+from cooptele.allocation import cones, lanes  # noqa: E402
 from cooptele.allocation import socp  # noqa: E402
 
 DIMS = rp.allocation_dims(3)
@@ -75,59 +76,59 @@ def problems():
 
 def test_nt_scaling_identity():
     """W z = W^-1 s = lambda, W W^-1 = I, lambda inside K, W^2 z = s."""
-    idims = socp._internal_dims(DIMS)
-    lay = socp._layout_internal(DIMS)
+    idims = cones._internal_dims(DIMS)
+    lay = cones._layout_internal(DIMS)
     rng = np.random.default_rng(0)
     for _ in range(20):
         s = jnp.asarray(rng.normal(size=idims.rows))
         z = jnp.asarray(rng.normal(size=idims.rows))
-        e = socp._identity(lay, s.dtype)[:, 0]
-        s = s + (1e-3 + jnp.maximum(0, -jnp.min(socp._min_eig(s[:, None], lay)))) * e
-        z = z + (1e-3 + jnp.maximum(0, -jnp.min(socp._min_eig(z[:, None], lay)))) * e
+        e = cones._identity(lay, s.dtype)[:, 0]
+        s = s + (1e-3 + jnp.maximum(0, -jnp.min(cones._min_eig(s[:, None], lay)))) * e
+        z = z + (1e-3 + jnp.maximum(0, -jnp.min(cones._min_eig(z[:, None], lay)))) * e
         W, Wi = socp.nt_scaling(s, z, idims)
         np.testing.assert_allclose(W @ z, Wi @ s, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(W @ Wi, np.eye(idims.rows), atol=1e-9)
         np.testing.assert_allclose(W @ W @ z, s, rtol=1e-8, atol=1e-9)
-        assert float(jnp.min(socp._min_eig((W @ z)[:, None], lay))) > 0
+        assert float(jnp.min(cones._min_eig((W @ z)[:, None], lay))) > 0
 
 
 def test_max_step_matches_bisection():
-    lay = socp._layout_internal(DIMS)
+    lay = cones._layout_internal(DIMS)
     rng = np.random.default_rng(1)
-    e = socp._identity(lay, jnp.float64)[:, 0]
+    e = cones._identity(lay, jnp.float64)[:, 0]
     for _ in range(10):
         lam = jnp.asarray(rng.normal(size=DIMS.rows))
-        lam = lam + (0.1 - jnp.min(socp._min_eig(lam[:, None], lay))) * e
+        lam = lam + (0.1 - jnp.min(cones._min_eig(lam[:, None], lay))) * e
         d = jnp.asarray(rng.normal(size=DIMS.rows))
-        t = float(socp._max_step(lam[:, None], d[:, None], lay)[0])
-        inside = lambda tt: float(jnp.min(socp._min_eig((lam + tt * d)[:, None], lay))) >= 0  # noqa: E731
+        t = float(cones._max_step(lam[:, None], d[:, None], lay)[0])
+        inside = lambda tt: float(jnp.min(cones._min_eig((lam + tt * d)[:, None], lay))) >= 0  # noqa: E731
         assert inside(t * (1 - 1e-9)) and not inside(t * (1 + 1e-6))
 
 
 def test_unrolled_and_compact_linear_algebra_agree():
     """The 9-unknown linear algebra is unrolled on wide lanes and compact on few
-    (socp._unrolled); both paths give the same Cholesky solve, Gram matrix,
+    (lanes._unrolled); both paths give the same Cholesky solve, Gram matrix,
     G^T y and NT-scaled columns (against numpy for the solve)."""
-    k, lanes = socp._UNROLL_WIDE, socp._WIDE_LANES
-    assert socp._unrolled(k, lanes) and not socp._unrolled(k, 1)
-    lay = socp._layout_internal(DIMS)
-    rows = socp._internal_dims(DIMS).rows
+    k, n_lanes = lanes._UNROLL_WIDE, lanes._WIDE_LANES
+    assert lanes._unrolled(k, n_lanes) and not lanes._unrolled(k, 1)
+    lay = cones._layout_internal(DIMS)
+    rows = cones._internal_dims(DIMS).rows
     rng = np.random.default_rng(3)
-    Gc = jnp.asarray(rng.normal(size=(k, rows, lanes)))
-    y = jnp.asarray(rng.normal(size=(rows, lanes)))
-    H = socp._cgram(Gc) + jnp.eye(k)[:, :, None]
-    r = jnp.asarray(rng.normal(size=(k, lanes)))
-    e = socp._identity(lay, jnp.float64)
-    s = jnp.asarray(rng.normal(size=(rows, lanes)))
-    z = jnp.asarray(rng.normal(size=(rows, lanes)))
-    s = s + (1e-2 - jnp.min(socp._min_eig(s, lay), axis=0)) * e
-    z = z + (1e-2 - jnp.min(socp._min_eig(z, lay), axis=0)) * e
-    wide = (socp._spd_solve(H, r), socp._cgram(Gc), socp._cmtv(Gc, y),
-            socp._apply(socp._nt_scaling(s, z, lay), Gc, lay, True))
-    for j in range(lanes):
+    Gc = jnp.asarray(rng.normal(size=(k, rows, n_lanes)))
+    y = jnp.asarray(rng.normal(size=(rows, n_lanes)))
+    H = lanes._cgram(Gc) + jnp.eye(k)[:, :, None]
+    r = jnp.asarray(rng.normal(size=(k, n_lanes)))
+    e = cones._identity(lay, jnp.float64)
+    s = jnp.asarray(rng.normal(size=(rows, n_lanes)))
+    z = jnp.asarray(rng.normal(size=(rows, n_lanes)))
+    s = s + (1e-2 - jnp.min(cones._min_eig(s, lay), axis=0)) * e
+    z = z + (1e-2 - jnp.min(cones._min_eig(z, lay), axis=0)) * e
+    wide = (lanes._spd_solve(H, r), lanes._cgram(Gc), lanes._cmtv(Gc, y),
+            cones._apply(cones._nt_scaling(s, z, lay), Gc, lay, True))
+    for j in range(n_lanes):
         sl = lambda a: a[..., j : j + 1]  # noqa: E731
-        one = (socp._spd_solve(sl(H), sl(r)), socp._cgram(sl(Gc)), socp._cmtv(sl(Gc), sl(y)),
-               socp._apply(socp._nt_scaling(sl(s), sl(z), lay), sl(Gc), lay, True))
+        one = (lanes._spd_solve(sl(H), sl(r)), lanes._cgram(sl(Gc)), lanes._cmtv(sl(Gc), sl(y)),
+               cones._apply(cones._nt_scaling(sl(s), sl(z), lay), sl(Gc), lay, True))
         for w, o in zip(wide, one):
             np.testing.assert_allclose(np.asarray(w[..., j]), np.asarray(o[..., 0]), rtol=1e-10, atol=1e-10)
         np.testing.assert_allclose(np.asarray(wide[0][:, j]), np.linalg.solve(np.asarray(H[:, :, j]), np.asarray(r[:, j])), rtol=1e-9)
@@ -145,8 +146,8 @@ def test_blocked_elastic_rows_equal_dense():
     assert len(pdims.blocks) == pdims.degree == 111
     rng = np.random.default_rng(7)
     for pr, dims in ((sub, DIMS), (poly, pdims)):
-        idims = socp._internal_dims(dims)
-        runs, nb = socp._block_runs(idims)
+        idims = cones._internal_dims(dims)
+        runs, nb = cones._block_runs(idims)
         assert nb == 3 and sum(e - a for a, e, _ in runs) == idims.rows
         if not idims.soc:  # linear rows sorted by vehicle: one run each
             assert [b for _, _, b in runs] == [0, 1, 2]
@@ -161,19 +162,19 @@ def test_blocked_elastic_rows_equal_dense():
             assert np.all(off == 0.0)
         blk = socp._elastic(prog_i, el, 1e6, idims)
         dense = socp._elastic(prog_i, el, 1e6)
-        assert isinstance(blk.G, socp._BlockedG) and not isinstance(dense.G, socp._BlockedG)
-        lay = socp._layout_internal(idims)
+        assert isinstance(blk.G, lanes._BlockedG) and not isinstance(dense.G, lanes._BlockedG)
+        lay = cones._layout_internal(idims)
         L = pl.q.shape[-1]
         u = jnp.asarray(rng.normal(size=(9, L)))
         y = jnp.asarray(rng.normal(size=(idims.rows, L)))
-        e = socp._identity(lay, jnp.float64)
+        e = cones._identity(lay, jnp.float64)
         s = jnp.asarray(rng.normal(size=(idims.rows, L)))
         z = jnp.asarray(rng.normal(size=(idims.rows, L)))
-        s = s + (1e-1 - jnp.min(socp._min_eig(s, lay), axis=0)) * e
-        z = z + (1e-1 - jnp.min(socp._min_eig(z, lay), axis=0)) * e
-        scal = socp._nt_scaling(s, z, lay)
-        for f in (lambda G: socp._cmv(G, u), lambda G: socp._cmtv(G, y), socp._cgram,
-                  lambda G: socp._cgram(socp._apply(scal, G, lay, True))):
+        s = s + (1e-1 - jnp.min(cones._min_eig(s, lay), axis=0)) * e
+        z = z + (1e-1 - jnp.min(cones._min_eig(z, lay), axis=0)) * e
+        scal = cones._nt_scaling(s, z, lay)
+        for f in (lambda G: lanes._cmv(G, u), lambda G: lanes._cmtv(G, y), lanes._cgram,
+                  lambda G: lanes._cgram(cones._apply(scal, G, lay, True))):
             a, b = np.asarray(f(blk.G)), np.asarray(f(dense.G))
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.max(np.abs(b)))
         for f in ("P", "q", "h", "c0"):
@@ -193,7 +194,7 @@ def test_blocks_do_not_change_the_solution():
     st = socp.F64.replace(tol=1e-9, iterations=30)
     poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, DIMS)[0])(p)
     pdims = rp.polyhedral_outer(lane(p, 0), DIMS)[1]
-    assert socp._layout(pdims)[0] is not None  # the blocks do re-order these rows
+    assert cones._layout(pdims)[0] is not None  # the blocks do re-order these rows
     rho = st.elastic_penalty
     (xb, ib), (xd, idn) = [jax.jit(lambda q, d=d: socp.solve_batch(q, d, settings=st, chunk=8))(poly)
                            for d in (pdims, pdims.replace(blocks=()))]
@@ -531,8 +532,8 @@ def test_stalled_lanes_stop_without_changing_results():
     st = s32.replace(certificate_tol=0.0)
     last = lambda t: jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), t)  # noqa: E731
     prog_i, el = socp._prepare(last(progs), dims, last(elim))
-    idims = socp._internal_dims(dims)
-    lay = socp._layout_internal(idims)
+    idims = cones._internal_dims(dims)
+    lay = cones._layout_internal(idims)
     core = socp._elastic(prog_i, el, st.elastic_penalty)
     run = jax.jit(lambda c, s: socp._run(c, socp._cold_start(c, lay), lay, idims.degree, s, 40, refine=True, early_exit=True)[0],
                   static_argnums=1)
@@ -721,18 +722,18 @@ def test_gradients_match_finite_differences():
     rng = np.random.default_rng(3)
     c = jnp.asarray(rng.normal(size=(B, 9)))
     g = grad64()(progs, c)
-    lanes = np.asarray(_FD_LANES)
+    fd_lanes = np.asarray(_FD_LANES)
     eps = 1e-6
     for name in ("P", "q", "A", "b", "G", "h"):
         d = np.zeros(getattr(progs, name).shape)
-        d[lanes] = rng.normal(size=(len(lanes),) + d.shape[1:])
+        d[fd_lanes] = rng.normal(size=(len(fd_lanes),) + d.shape[1:])
         if name == "P":
             d = d + np.swapaxes(d, 1, 2)
         d = jnp.asarray(d)
         fp = jnp.sum(c * solve64()(progs.replace(**{name: getattr(progs, name) + eps * d}))[0], axis=1)
         fm = jnp.sum(c * solve64()(progs.replace(**{name: getattr(progs, name) - eps * d}))[0], axis=1)
-        fd = np.asarray((fp - fm) / (2 * eps))[lanes]
-        terms = np.asarray((getattr(g, name) * d).reshape(B, -1))[lanes]
+        fd = np.asarray((fp - fm) / (2 * eps))[fd_lanes]
+        terms = np.asarray((getattr(g, name) * d).reshape(B, -1))[fd_lanes]
         an = terms.sum(axis=1)
         scale = np.maximum(np.abs(fd), 1e-3 * np.abs(terms).sum(axis=1)) + 1e-4
         assert np.all(np.abs(fd - an) / scale < _GRAD_RTOL), (name, fd, an)

@@ -230,7 +230,7 @@ def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual
     (column-major), h (M, L), iterate a (k, L), s, z (M, L) with s, z > 0,
     done (L,) bool, steps (L,) int32, cert (L,) bool (see socp._certified;
     stop_stalled: socp._stop_if_stalled).
-    Blocked G (socp._BlockedG, the elastic phase with ConeDims.blocks): G is then
+    Blocked G (lanes._BlockedG, the elastic phase with ConeDims.blocks): G is then
     (kb, M, L), the nonzero x-space columns of each row, basis (n, k, L) the basis T
     (constraint matrix G_x T) and runs ((start, stop), ...) the rows of block b,
     in block order, each block reading x[b kb : (b + 1) kb].

@@ -45,6 +45,13 @@ Algorithm (CVXOPT ``coneqp`` / ECOS style):
   reached by ``relax_iterations`` Newton steps from the solution. Reverse mode
   only (grad, vjp, jacrev).
 
+Modules: the cones (``ConeDims``, internal slack order, Jordan algebra, NT scaling,
+step to the boundary) are in :mod:`cooptele.allocation.cones`; the equality
+elimination in :mod:`cooptele.allocation.elimination`; the lane-last small dense
+linear algebra in :mod:`cooptele.allocation.lanes`. This module holds the
+interior-point iterations, the two phases, straggler buffers, implicit
+differentiation and the entry points :func:`solve` / :func:`solve_batch`.
+
 Convergence (relative, CVXOPT/ECOS style, in the reduced problem): dual and
 primal residuals <= tol times the largest of their terms, and s^T z <= tol
 (1 + |objective|). See ``_converged`` and ``SolverSettings.dual_tol``.
@@ -69,8 +76,49 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from cooptele.allocation import pallas_qp, unrolled
+from cooptele.allocation import pallas_qp
+from cooptele.allocation.cones import (
+    ConeDims,
+    _apply,
+    _block_runs,
+    _identity,
+    _internal_dims,
+    _jordan,
+    _jordan_inv,
+    _layout,
+    _layout_internal,
+    _ldiv,
+    _max_step,
+    _min_eig,
+    _nt_scaling,
+    _shift_identity,
+    cone_violation,
+    nt_scaling,
+)
+from cooptele.allocation.elimination import Elimination, _eliminate, eliminate, elimination_from_nullspace
+from cooptele.allocation.lanes import (
+    _WIDE_LANES,
+    _BlockedG,
+    _cgram,
+    _chol,
+    _chol_solve,
+    _cmtv,
+    _cmv,
+    _gram,
+    _lanes,
+    _mm,
+    _mtv,
+    _mv,
+    _spd_solve,
+    _t,
+    _unlanes,
+    spd_solve,
+)
 from cooptele.struct import pytree_dataclass, static_field
+
+# Public API (the solver's, and the cone and linear-algebra helpers it re-exports).
+__all__ = ["F32", "F64", "ConeDims", "ConeProgram", "Elimination", "SolverInfo", "SolverSettings", "Status", "cone_violation",
+           "eliminate", "elimination_from_nullspace", "elastic_run_settings", "nt_scaling", "solve", "solve_batch", "spd_solve"]
 
 
 class Status(enum.IntEnum):
@@ -79,39 +127,6 @@ class Status(enum.IntEnum):
     CONVERGED = 0
     MAX_ITER = 1  # no phase met tol (or elastic phase found |A x - b| small)
     INFEASIBLE = 2  # A x = b met in least squares only; cones kept
-
-
-@pytree_dataclass
-class ConeDims:
-    """K = R+^{n_lin} x Q^{soc[0]} x ... ; slack rows in that order.
-
-    blocks (optional): the variable block each cone reads, one entry per cone (the
-    n_lin linear rows first, then the SOCs), values 0 .. nb - 1; the n variables form
-    nb equal contiguous blocks. Declares that G is block-structured: every row of a
-    cone reads only its block's variables (the allocation: each constraint reads one
-    vehicle's force). The elastic phase then works with the nonzero columns only
-    (see ``_BlockedG``); entries of G outside a row's block are IGNORED there, so
-    declare blocks only when they are zero. Empty: no structure declared.
-    """
-
-    n_lin: int = static_field()
-    soc: tuple[int, ...] = static_field(default=())
-    blocks: tuple[int, ...] = static_field(default=())
-
-    def __post_init__(self):
-        if self.blocks:
-            if len(self.blocks) != self.degree:
-                raise ValueError(f"ConeDims.blocks needs one entry per cone ({self.degree}), got {len(self.blocks)}")
-            if sorted(set(self.blocks)) != list(range(max(self.blocks) + 1)):
-                raise ValueError(f"ConeDims.blocks must use every block 0 .. nb - 1, got {sorted(set(self.blocks))}")
-
-    @property
-    def rows(self) -> int:
-        return self.n_lin + sum(self.soc)
-
-    @property
-    def degree(self) -> int:
-        return self.n_lin + len(self.soc)
 
 
 @pytree_dataclass
@@ -134,20 +149,6 @@ class ConeProgram:
     G: jax.Array
     h: jax.Array
 
-
-@pytree_dataclass
-class Elimination:
-    """x = x_p + N a parametrises {A x = b}; R = A^T (A A^T)^{-1} (so A R = I).
-
-    Attributes:
-      x_p: (n,) particular solution, A x_p = b.
-      N: (n, n - p) null-space basis, A N = 0 (need not be orthonormal).
-      R: (n, p) right inverse of A.
-    """
-
-    x_p: jax.Array
-    N: jax.Array
-    R: jax.Array
 
 
 @pytree_dataclass
@@ -332,486 +333,10 @@ class SolverInfo:
     z: jax.Array
 
 
-# ---------------------------------------------------------------------------
-# Conventions. Inside the solver every per-problem array carries a TRAILING
-# lane axis L (vectors (m, L), matrices (m, k, L), per-lane scalars (L,)): on a
-# CPU each elementwise op then runs over L contiguous lanes (SIMD), and (L,)
-# broadcasts against (..., L) without reshapes. `solve` uses L = 1;
-# `solve_batch` moves the batch axis last (and optionally chunks it).
-
-
-# Loops over columns / matrix entries of size k are unrolled (XLA fuses the per-lane scalar
-# arithmetic into few loops) when k <= _UNROLL, or k <= _UNROLL_WIDE and the arrays carry at
-# least _WIDE_LANES lanes; beyond, compact (k, k, L) array ops. The wide rule covers the
-# elastic phase of three vehicles (3 + 6 unknowns) in its gathered buffers: unrolled, a
-# 9-unknown iteration is 1.7x faster on the CPU (23 -> 14 us per lane, 111 rows) and complete
-# solves at batch 8192 4-18 % faster (A/B runs in one process); on one lane (solve() outside
-# vmap, tiny batches) the unrolled program is slower (860 vs 555 us per solve), so it is not
-# used there.
-_UNROLL = 4
-_UNROLL_WIDE = 9
-_WIDE_LANES = 16
-
-
-def _unrolled(k, lanes):
-    return k <= _UNROLL or (k <= _UNROLL_WIDE and lanes >= _WIDE_LANES)
-
-
-def _cone_order(dims: ConeDims):
-    """Internal order of the cones: linear rows, then SOCs grouped by dim (first-seen
-    order); within each, stably sorted by variable block when blocks are declared."""
-    blk = dims.blocks or (0,) * dims.degree
-    lin = sorted(range(dims.n_lin), key=lambda i: blk[i])
-    socs = []
-    for d in sorted(set(dims.soc), key=dims.soc.index):
-        idx = [i for i, di in enumerate(dims.soc) if di == d]
-        socs.append((d, sorted(idx, key=lambda i: blk[dims.n_lin + i])))
-    return lin, socs
-
-
-@functools.lru_cache(maxsize=None)
-def _layout(dims: ConeDims):
-    """(perm or None, n_lin, ((d, k), ...)): internal slack order lin | SOCs grouped by dim."""
-    offs = np.cumsum((dims.n_lin,) + dims.soc)
-    lin, socs = _cone_order(dims)
-    perm = list(lin)
-    groups = []
-    for d, idx in socs:
-        for c in range(d):  # component-major: row c * k + j is component c of cone j
-            perm += [int(offs[i]) + c for i in idx]
-        groups.append((d, len(idx)))
-    perm = np.asarray(perm, dtype=np.int32)
-    if np.array_equal(perm, np.arange(dims.rows)):
-        perm = None
-    return perm, dims.n_lin, tuple(groups)
-
-
-@functools.lru_cache(maxsize=None)
-def _internal_dims(dims: ConeDims) -> ConeDims:
-    _, n_lin, groups = _layout(dims)
-    lin, socs = _cone_order(dims)
-    blocks = ()
-    if dims.blocks:
-        blocks = tuple(dims.blocks[i] for i in lin) + tuple(dims.blocks[dims.n_lin + i] for _, idx in socs for i in idx)
-    return ConeDims(n_lin=n_lin, soc=tuple(d for d, k in groups for _ in range(k)), blocks=blocks)
-
-
-@functools.lru_cache(maxsize=None)
-def _block_runs(dims: ConeDims):
-    """Internal dims with blocks: ((start, stop, block), ...) maximal row runs of one block."""
-    lin_blk = list(dims.blocks[: dims.n_lin])
-    rows, o = lin_blk, dims.n_lin
-    _, _, groups = _layout(dims)
-    for d, k in groups:
-        cb = dims.blocks[o : o + k]
-        rows = rows + [b for _ in range(d) for b in cb]  # component-major
-        o += k
-    runs, start = [], 0
-    for r in range(1, len(rows) + 1):
-        if r == len(rows) or rows[r] != rows[start]:
-            runs.append((start, r, int(rows[start])))
-            start = r
-    return tuple(runs), max(dims.blocks) + 1
-
-
-def _layout_internal(dims: ConeDims):
-    """Layout of a program already permuted to the grouped order."""
-    return _layout(_internal_dims(dims))
-
-
-def _split(v, lay):
-    """(M, L) -> [lin (n_lin, L), (d, k, L) per group (component-major: g[0] are the heads)]."""
-    _, n_lin, groups = lay
-    rest = v.shape[1:]
-    parts, o = [v[:n_lin]], n_lin
-    for d, k in groups:
-        parts.append(v[o : o + d * k].reshape((d, k) + rest))
-        o += d * k
-    return parts
-
-
-def _join(parts):
-    return jnp.concatenate([parts[0]] + [g.reshape((-1,) + g.shape[2:]) for g in parts[1:]], axis=0)
-
-
-def _cone_map(lay, lin_fn, soc_fn, *vs):
-    split = [_split(v, lay) for v in vs]
-    out = [lin_fn(*[s[0] for s in split])]
-    for g in range(1, len(split[0])):
-        out.append(soc_fn(*[s[g] for s in split]))
-    return _join(out)
-
-
-def _jsign(d, dtype):
-    """J = diag(1, -1, ..., -1) as a broadcastable (d, 1, 1) constant."""
-    sg = -np.ones(d)
-    sg[0] = 1.0
-    return jnp.asarray(sg.reshape(d, 1, 1), dtype)
-
-
-def _identity(lay, dtype):
-    """e as an (M, 1) constant."""
-    _, n_lin, groups = lay
-    parts = [np.ones(n_lin)] + [np.concatenate([np.ones(k), np.zeros((d - 1) * k)]) for d, k in groups]
-    return jnp.asarray(np.concatenate(parts)[:, None], dtype)
-
-
-def _norm_tail(g):
-    return jnp.sqrt(jnp.sum(g[1:] ** 2, axis=0))
-
-
-def _min_eig(v, lay):
-    """Smallest eigenvalue per cone, (n_cones, L): s_i (linear), s_0 - |s_1:| (SOC)."""
-    parts = _split(v, lay)
-    return jnp.concatenate([parts[0]] + [g[0] - _norm_tail(g) for g in parts[1:]], axis=0)
-
-
-def _shift_identity(v, t, lay):
-    """v + t e, t per lane (L,)."""
-    return v + _identity(lay, v.dtype) * t
-
-
-def _jordan(u, v, lay):
-    """u o v: u*v (linear); (u^T v, u_0 v_1 + v_0 u_1) (SOC)."""
-
-    def soc(a, b):
-        head = jnp.sum(a * b, axis=0, keepdims=True)
-        return jnp.concatenate([head, a[:1] * b[1:] + b[:1] * a[1:]], axis=0)
-
-    return _cone_map(lay, lambda a, b: a * b, soc, u, v)
-
-
-def _ldiv(lam, r, lay):
-    """Solve lam o c = r for c (L(lam)^{-1} r)."""
-
-    def soc(l, rr):
-        l0, l1, r0, r1 = l[:1], l[1:], rr[:1], rr[1:]
-        det = l0 * l0 - jnp.sum(l1 * l1, axis=0, keepdims=True)
-        c0 = (l0 * r0 - jnp.sum(l1 * r1, axis=0, keepdims=True)) / det
-        return jnp.concatenate([c0, (r1 - c0 * l1) / l0], axis=0)
-
-    return _cone_map(lay, lambda l, rr: rr / l, soc, lam, r)
-
-
-def _jordan_inv(s, lay):
-    """s^{-1}: 1/s (linear); J s / det(s) (SOC)."""
-
-    def soc(u):
-        det = u[0] ** 2 - jnp.sum(u[1:] ** 2, axis=0)
-        return u * _jsign(u.shape[0], u.dtype) / det
-
-    return _cone_map(lay, lambda u: 1.0 / u, soc, s)
-
-
-def _soc_det_sqrt(u):
-    """sqrt(u_0^2 - |u_1|^2) of (d, k, L) groups, as sqrt((u_0 - |u_1|)(u_0 + |u_1|))."""
-    n1 = _norm_tail(u)
-    return jnp.sqrt(jnp.maximum((u[0] - n1) * (u[0] + n1), 0.0))
-
-
-@pytree_dataclass
-class Scaling:
-    """Nesterov-Todd scaling: linear W = diag(w); SOC W = beta (2 v v^T - J)."""
-
-    w: jax.Array  # (n_lin, L)
-    beta: tuple  # (k, L) per group
-    v: tuple  # (d, k, L) per group
-
-
-def _nt_scaling(s, z, lay) -> Scaling:
-    sp, zp = _split(s, lay), _split(z, lay)
-    w = jnp.sqrt(sp[0] / zp[0])
-    betas, vs = [], []
-    for sg, zg in zip(sp[1:], zp[1:]):
-        sn, zn = _soc_det_sqrt(sg), _soc_det_sqrt(zg)
-        sb, zb = sg / sn, zg / zn
-        gamma = jnp.sqrt((1.0 + jnp.sum(sb * zb, axis=0)) / 2.0)
-        wb = (sb + zb * _jsign(zb.shape[0], zb.dtype)) / (2.0 * gamma)
-        v = wb.at[0].add(1.0) / jnp.sqrt(2.0 * (wb[0] + 1.0))
-        betas.append(jnp.sqrt(sn / zn))
-        vs.append(v)
-    return Scaling(w=w, beta=tuple(betas), v=tuple(vs))
-
-
-def _apply(scal: Scaling, u, lay, inverse: bool):
-    """W u or W^{-1} u for u (M, L); a column-major matrix (c, M, L) column by column."""
-    if isinstance(u, _BlockedG):  # each cone lies in one block: scale the nonzero columns
-        return u.replace(Gx=_apply(scal, u.Gx, lay, inverse))
-    if u.ndim == 3:
-        c, M, L = u.shape
-        if _unrolled(c, L):
-            return jnp.stack([_apply(scal, col, lay, inverse) for col in u])
-        # Many columns (elastic phase): fold them into the lane axis (less to compile).
-        tile = lambda a: jnp.tile(a, (1,) * (a.ndim - 1) + (c,))  # noqa: E731
-        wide = Scaling(w=tile(scal.w), beta=tuple(map(tile, scal.beta)), v=tuple(map(tile, scal.v)))
-        out = _apply(wide, jnp.moveaxis(u, 0, 1).reshape(M, c * L), lay, inverse)
-        return jnp.moveaxis(out.reshape(M, c, L), 1, 0)
-    parts = _split(u, lay)
-    out = [parts[0] / scal.w if inverse else parts[0] * scal.w]
-    for g, ug in enumerate(parts[1:]):
-        beta, v = scal.beta[g], scal.v[g]
-        js = _jsign(v.shape[0], u.dtype)
-        if inverse:
-            v = v * js  # J v
-        vtu = jnp.sum(v * ug, axis=0)
-        r = 2.0 * v * vtu - ug * js
-        out.append(r / beta if inverse else r * beta)
-    return _join(out)
-
-
-def _max_step(lam, d, lay):
-    """Largest t with lam + t d in K, per lane (inf when unbounded); lam strictly inside K."""
-    pl, pd = _split(lam, lay), _split(d, lay)
-    inf = jnp.asarray(jnp.inf, lam.dtype)
-    neg = pd[0] < 0
-    steps = [jnp.min(jnp.where(neg, -pl[0] / jnp.where(neg, pd[0], -1.0), inf), axis=0, initial=float("inf"))]
-    for lg, dg in zip(pl[1:], pd[1:]):
-        # ECOS: rho = P(lam^{-1/2}) d in closed form, t = 1 / (|rho_1| - rho_0).
-        lk = _soc_det_sqrt(lg)
-        lb = lg / lk
-        lbd = lb[0] * dg[0] - jnp.sum(lb[1:] * dg[1:], axis=0)
-        rho0 = lbd / lk
-        fac = (lbd + dg[0]) / (lb[0] + 1.0)
-        rho1 = (dg[1:] - fac * lb[1:]) / lk
-        t = jnp.sqrt(jnp.sum(rho1**2, axis=0)) - rho0
-        steps.append(jnp.min(jnp.where(t > 0, 1.0 / jnp.where(t > 0, t, 1.0), inf), axis=0, initial=float("inf")))
-    return functools.reduce(jnp.minimum, steps)
-
 
 # ---------------------------------------------------------------------------
-# Unrolled small dense linear algebra (static sizes; Python loops unroll).
-
-
-def _chol(H):
-    """Lower Cholesky factor of SPD H (k, k, L) as nested lists of (L,), plus inverse pivots.
-
-    Not unrolled (see _unrolled): a column-oriented (right-looking) factor with (k, k, L) array ops."""
-    k = H.shape[0]
-    eps, tiny = jnp.finfo(H.dtype).eps, jnp.finfo(H.dtype).tiny
-    if not _unrolled(k, H.shape[-1]):
-        A, cols, inv = H, [], []
-        rows = np.arange(k)[:, None]
-        for j in range(k):
-            d = jnp.maximum(A[j, j], eps * jnp.abs(H[j, j]) + tiny)
-            ij = 1.0 / jnp.sqrt(d)
-            col = jnp.where(rows >= j, A[:, j] * ij, 0.0)
-            A = A - col[:, None] * col[None, :]
-            cols.append(col)
-            inv.append(ij)
-        return jnp.stack(cols, axis=1), jnp.stack(inv)
-    return unrolled.chol(H, k, eps, tiny)
-
-
-def _chol_solve(fac, r):
-    """Solve with a factor from _chol; r (k, L)."""
-    L, inv = fac
-    if not isinstance(L, list):
-        k = L.shape[0]
-        rows = np.arange(k)[:, None]
-        y = []
-        for i in range(k):  # forward: L y = r, column sweep
-            yi = r[i] * inv[i]
-            r = r - jnp.where(rows > i, L[:, i] * yi, 0.0)
-            y.append(yi)
-        y = jnp.stack(y)
-        x = [None] * k
-        for i in reversed(range(k)):  # backward: L^T x = y, row i of L^T is column i of L
-            acc = y[i] - jnp.sum(jnp.where(rows > i, L[:, i] * jnp.stack([xx if xx is not None else jnp.zeros_like(y[0]) for xx in x]), 0.0), axis=0)
-            x[i] = acc * inv[i]
-        return jnp.stack(x)
-    return jnp.stack(unrolled.chol_solve(fac, r))
-
-
-def _spd_solve(H, r):
-    return _chol_solve(_chol(H), r)
-
-
-# Reductions run over the MAJOR axis only (or are unrolled): XLA:CPU vectorises
-# those over the lane axis; a reduction over a middle axis is several times slower.
-
-
-def _mv(M, x):
-    """(r, c, L) @ (c, L) -> (r, L)."""
-    return functools.reduce(jnp.add, [M[:, t] * x[t] for t in range(M.shape[1])])
-
-
-def _mtv(M, y):
-    """(r, c, L)^T @ (r, L) -> (c, L)."""
-    return jnp.sum(M * y[:, None], axis=0)
-
-
-def _mm(X, Y):
-    """(i, j, L) @ (j, k, L) -> (i, k, L)."""
-    return functools.reduce(jnp.add, [X[:, t, None] * Y[None, t] for t in range(X.shape[1])])
-
-
-@pytree_dataclass
-class _BlockedG:
-    """A constraint matrix G_u = G T whose x-space G is block-structured (ConeDims.blocks).
-
-    Gx (kb, M, L): row r's kb nonzero coefficients, which read x[b kb : (b + 1) kb] for
-    the block b of r's run; T (n, m, L): the basis, x = T u. Row work is kb per row
-    (3 for a vehicle's force) instead of m (9 in the elastic phase); the m x m
-    products go through T once per use. runs: ((start, stop, block), ...) covering
-    the M rows in order (static)."""
-
-    Gx: jax.Array
-    T: jax.Array
-    runs: tuple = static_field()
-    nb: int = static_field()
-
-    def x_rows(self, x):
-        """(M, L): sum_j Gx[j, r] x[b(r) kb + j]."""
-        kb = self.Gx.shape[0]
-        return jnp.concatenate([functools.reduce(jnp.add, [self.Gx[j, a:e] * x[b * kb + j] for j in range(kb)])
-                                for a, e, b in self.runs], axis=0)
-
-    def x_sums(self, y):
-        """(n, L): G_x^T y, block by block."""
-        kb = self.Gx.shape[0]
-        out = [[None] * kb for _ in range(self.nb)]
-        for a, e, b in self.runs:
-            for j in range(kb):
-                v = jnp.sum(self.Gx[j, a:e] * y[a:e], axis=0)
-                out[b][j] = v if out[b][j] is None else out[b][j] + v
-        return jnp.stack([v for blk in out for v in blk])
-
-
-def _cmv(Gc, a):
-    """Column-major (c, r, L) matrix times (c, L) -> (r, L)."""
-    if isinstance(Gc, _BlockedG):
-        return Gc.x_rows(_mv(Gc.T, a))
-    return jnp.sum(Gc * a[:, None], axis=0)
-
-
-def _cmtv(Gc, y):
-    """Column-major (c, r, L) matrix, transposed, times (r, L) -> (c, L)."""
-    if isinstance(Gc, _BlockedG):
-        return _mtv(Gc.T, Gc.x_sums(y))
-    if not _unrolled(Gc.shape[0], Gc.shape[-1]):
-        return jnp.sum(Gc * y[None], axis=1)
-    return jnp.stack([jnp.sum(col * y, axis=0) for col in Gc])
-
-
-def _blocked_gram(B: _BlockedG):
-    """T^T blockdiag(Gx_b^T Gx_b) T -> (m, m, L): kb (kb + 1) / 2 products per row."""
-    Gx, kb = B.Gx, B.Gx.shape[0]
-    acc = [{} for _ in range(B.nb)]
-    for a, e, b in B.runs:
-        for i in range(kb):
-            for j in range(i + 1):
-                v = jnp.sum(Gx[i, a:e] * Gx[j, a:e], axis=0)
-                acc[b][i, j] = v + acc[b][i, j] if (i, j) in acc[b] else v
-    H = None
-    for b in range(B.nb):
-        Hb = jnp.stack([jnp.stack([acc[b][max(i, j), min(i, j)] for j in range(kb)]) for i in range(kb)])
-        Tb = B.T[b * kb : (b + 1) * kb]
-        term = _mm(_t(Tb), _mm(Hb, Tb))
-        H = term if H is None else H + term
-    return H
-
-
-def _cgram(Gc):
-    """G^T G of a column-major (c, r, L) matrix -> (c, c, L)."""
-    if isinstance(Gc, _BlockedG):
-        return _blocked_gram(Gc)
-    c = Gc.shape[0]
-    if not _unrolled(c, Gc.shape[-1]):
-        return jnp.einsum("irl,jrl->ijl", Gc, Gc)
-    H = [[None] * c for _ in range(c)]
-    for i in range(c):
-        for j in range(i + 1):
-            H[i][j] = H[j][i] = jnp.sum(Gc[i] * Gc[j], axis=0)
-    return jnp.stack([jnp.stack(row) for row in H])
-
-
-def _t(X):
-    return jnp.swapaxes(X, 0, 1)
-
-
-def _gram(M):
-    """M^T M of (r, c, L) -> (c, c, L)."""
-    return jnp.sum(M[:, :, None] * M[:, None, :], axis=0)
-
-
-def _eye(n, dtype):
-    return jnp.eye(n, dtype=dtype)[:, :, None]
-
-
-def _eliminate(A, b) -> Elimination:
-    """Lane-last Householder QR of A^T."""
-    p, n = A.shape[:2]
-    dt = A.dtype
-    M = _t(A)
-    Q = jnp.broadcast_to(_eye(n, dt), (n, n, A.shape[-1]))
-    for k in range(p):
-        x = M[k:, k]
-        nx = jnp.sqrt(jnp.sum(x * x, axis=0))
-        alpha = -jnp.where(x[0] >= 0, 1.0, -1.0) * nx
-        v = x.at[0].add(-alpha)
-        vn2 = jnp.sum(v * v, axis=0)
-        tau = jnp.where(vn2 > 0, 2.0 / jnp.where(vn2 > 0, vn2, 1.0), 0.0)
-        M = M.at[k:].add(-tau * v[:, None] * jnp.sum(M[k:] * v[:, None], axis=0)[None])
-        Q = Q.at[:, k:].add(-tau * _mv(Q[:, k:], v)[:, None] * v[None])
-    Rf = M[:p]
-    rows = []
-    for i in range(p):
-        acc = jnp.broadcast_to(jnp.eye(p, dtype=dt)[i][:, None], (p, A.shape[-1]))
-        for t in range(i):
-            acc = acc - Rf[t, i] * rows[t]
-        rows.append(acc / Rf[i, i])
-    R = _mm(Q[:, :p], jnp.stack(rows))
-    return Elimination(x_p=_mv(R, b), N=Q[:, p:], R=R)
-
-
-def _elim_from_nullspace(A, b, N) -> Elimination:
-    p = A.shape[0]
-    fac = _chol(_mm(A, _t(A)))
-    eye = jnp.eye(p, dtype=A.dtype)
-    Y = jnp.stack([_chol_solve(fac, jnp.broadcast_to(eye[j][:, None], (p, A.shape[-1]))) for j in range(p)], axis=1)
-    R = _mm(_t(A), Y)
-    return Elimination(x_p=_mv(R, b), N=N, R=R)
-
-
-def _lanes(tree):
-    return jax.tree.map(lambda a: a[..., None], tree)
-
-
-def _unlanes(tree):
-    return jax.tree.map(lambda a: a[..., 0], tree)
-
-
-def eliminate(A, b) -> Elimination:
-    """Householder QR of A^T (unrolled, no LAPACK): orthonormal N, R = A^+, x_p = A^+ b."""
-    return _unlanes(_eliminate(A[..., None], b[..., None]))
-
-
-def elimination_from_nullspace(A, b, N) -> Elimination:
-    """Elimination for a given (e.g. closed-form) null-space basis N of A."""
-    return _unlanes(_elim_from_nullspace(A[..., None], b[..., None], N[..., None]))
-
-
-def spd_solve(H, r):
-    """Solve H x = r, H (k, k) symmetric positive definite, by unrolled Cholesky."""
-    return _spd_solve(H[..., None], r[..., None])[..., 0]
-
-
-def nt_scaling(s, z, dims: ConeDims):
-    """(W, W^{-1}) as dense matrices for one problem (slack order of an already grouped ``dims``)."""
-    lay = _layout_internal(dims)
-    scal = _nt_scaling(s[:, None], z[:, None], lay)
-    eye = _eye(s.shape[0], s.dtype)
-    W = jax.vmap(lambda c: _apply(scal, c[:, None], lay, False)[:, 0], in_axes=1, out_axes=1)(eye[:, :, 0])
-    Wi = jax.vmap(lambda c: _apply(scal, c[:, None], lay, True)[:, 0], in_axes=1, out_axes=1)(eye[:, :, 0])
-    return W, Wi
-
-
-def cone_violation(v, dims: ConeDims):
-    """max(0, -min eigenvalue) of v (slack order of ``dims``; any leading batch axes not allowed)."""
-    lay = _layout(dims)
-    if lay[0] is not None:
-        v = v[lay[0]]
-    return jnp.maximum(-jnp.min(_min_eig(v[:, None], lay)), 0.0)
+# Conventions: every per-problem array carries a TRAILING lane axis L (see
+# cooptele.allocation.lanes); `solve` uses L = 1, `solve_batch` moves the batch axis last.
 
 
 # ---------------------------------------------------------------------------
