@@ -32,6 +32,13 @@
 #   bash experiments/gpu_session.sh O   # session 12: stage L's first run alone, 2 repeats: the default (kernel main
 #                                       # phase, XLA elastic phase) against the blocked elastic kernel, with qpax,
 #                                       # batch 65536 (~4 min)
+#                                       # (session 14, H200: the blocked elastic kernel did not finish compiling in
+#                                       # 300 s nor in 480 s, so L's first run and O came back empty)
+#   bash experiments/gpu_session.sh P   # session 14: why the kernel's main phase fell from 12-14.5 M/s (session 6,
+#                                       # H100) to 6.6-7.6 M/s (session 14, H200): the default kernel configuration
+#                                       # and the XLA path under the current defaults, session 9's (stalled lanes not
+#                                       # stopped) and session 7's (CVXOPT's start, certificate 1e-4: session 6's
+#                                       # conditions), batch 65536, 3 repeats, no qpax (~2 min)
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
@@ -105,6 +112,10 @@ elif [ "$stage" = O ]; then  # session 12: stage L's first run, 2 repeats
   run 280 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 2 --interleave \
       --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 \
       --kernel-elastic off on --blocks on --out "$OUT/bench_allocation_gpu_f32_kernel_elastic.json"
+elif [ "$stage" = P ]; then  # session 14: the kernel's main phase under three generations of defaults
+  run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
+      --defaults current session9 session7 --out "$OUT/bench_allocation_gpu_f32_kernel_defaults_65536.json"
 elif [ "$stage" = K ]; then  # session 9: the default kernel configuration with qpax and the XLA path, then the
   # same with XLA's command buffers (CUDA graphs) extended to while loops and conditionals: the elastic phase runs
   # on the XLA path, whose per-iteration kernel launches may bound it at these small buffers

@@ -251,16 +251,18 @@ class SolverSettings:
         Triton on a GPU, Pallas' interpreter elsewhere, which is for tests only);
         each lane iterates until it is done, so no straggler buffers run in the
         main phase. Programs with second-order cones always use "xla". On one
-        H100 (float32, batch 65536) the main phase runs 2.0-2.4x the XLA path's
-        rate (12-14.5 M solves/s); the elastic kernel gains nothing and takes
-        about 110 s to compile, hence not the default (docs/performance.md).
+        H100 (float32, batch 65536, session 6) the main phase ran 2.0-2.4x the
+        XLA path's rate (12-14.5 M solves/s); on one H200 with session 14's
+        defaults it ran 6.6-7.6 M/s against the XLA path's 6.6-8.9, no faster
+        (why is not yet known), hence not the default (docs/performance.md).
       kernel_lanes, kernel_warps: lanes per kernel tile (a power of two) and Triton
         warps per tile (16 x 4 and 8 x 2 measured alike in the main phase; 8 x 2
         better for the complete solve).
       kernel_elastic: with kernel="pallas", run the elastic phase (9 unknowns) in
         the kernel too. Off by default: on one H100 the elastic kernel was slower
         than the XLA path there (0.35-0.43 vs 0.27 us per problem of the batch)
-        and takes about 110 s to compile; the main phase keeps the kernel.
+        and took about 110 s to compile (dense rows, session 6); with blocked rows
+        (``ConeDims.blocks``) it did not compile within 480 s on one H200 (session 14).
     """
 
     iterations: int = static_field(default=20)
