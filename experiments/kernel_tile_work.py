@@ -1,0 +1,85 @@
+"""Work of the Pallas QP kernel's main phase under the solver defaults of several sessions, as JSON.
+
+The kernel (``SolverSettings(kernel="pallas")``, cooptele.allocation.pallas_qp) runs each
+tile of ``kernel_lanes`` lanes until its slowest lane is done, so its cost per problem is
+the mean over tiles of the tile's largest iteration count, not the mean count per lane
+(which is what the XLA path's straggler buffers approach). On one H100 (session 6, session
+7's defaults) its main phase ran 12.1-14.5 M solves/s at batch 65536; on one H200 with
+session 14's defaults 6.6-7.6 M/s (docs/performance.md). Its Triton IR barely changed
+between those two versions (experiments/kernel_ir_ops.py: 1887 vs 1907 tokens, the same 88
+reductions), so this
+script asks whether the iterations it runs did: for the benchmark's 65536 polyhedral
+problems (``random_problems.sample_allocation`` with seed 0 and its 8-facet outer
+approximation, as experiments/bench_allocation.py), float32 at the benchmark's settings
+(F32, tol 1e-4, 14 main-phase iterations, elastic phase off), on the XLA path (per lane
+the same arithmetic as the kernel; counts agree within one iteration,
+tests/test_socp.py::test_pallas_kernel_equals_xla_path), under today's defaults, session
+9's and session 7's (bench_allocation.py --defaults): per-lane iteration counts, and per
+tile of 8 and 16 consecutive lanes the largest, with the statuses.
+
+Usage: JAX_PLATFORMS=cpu .venv/bin/python experiments/kernel_tile_work.py \
+    --out docs/results/issue3/session14/kernel_tile_work.json
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cooptele.allocation import random_problems as rp
+from cooptele.allocation import socp
+from cooptele.fileio import write_json
+
+# As experiments/bench_allocation.py --defaults (float32 values).
+_S10 = dict(elastic_dual_tol=None, backtrack=())
+_CERT8 = dict(certificate_tol=1e-4, stop_stalled=False, **_S10)
+DEFAULTS = {"current": {}, "session9": dict(stop_stalled=False, **_S10),
+            "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True, **_CERT8)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--batch", type=int, default=65536)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--tiles", type=int, nargs="+", default=[8, 16])
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args(argv)
+    jax.config.update("jax_enable_x64", False)
+    dims = rp.allocation_dims(3)
+    keys = jax.random.split(jax.random.PRNGKey(args.seed), args.batch)
+    progs = jax.jit(jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32)))(keys)
+    poly = jax.vmap(lambda p: rp.polyhedral_outer(p, dims)[0])(progs)
+    pdims = rp.polyhedral_outer(jax.tree.map(lambda a: a[0], progs), dims)[1]
+    elim = jax.jit(jax.vmap(rp.wrench_elimination))(poly.A, poly.b)
+    base = socp.F32.replace(tol=1e-4, iterations=14, elastic=False)
+    out = {"batch": args.batch, "seed": args.seed, "precision": "f32", "settings": "F32, tol 1e-4, 14 iterations, "
+           "elastic off, XLA path, chunks of 8 (CPU)", "defaults": {k: {kk: list(v) if isinstance(v, tuple) else v
+                                                                        for kk, v in d.items()} for k, d in DEFAULTS.items()},
+           "jax": jax.__version__, "results": {}}
+    for name, over in DEFAULTS.items():
+        st = base.replace(**over)
+        _, info = jax.jit(lambda p, e, st=st: socp.solve_batch(p, pdims, elim=e, settings=st, chunk=8))(poly, elim)
+        it = np.asarray(info.iterations)
+        status = np.asarray(info.status)
+        r = {"iterations_mean": float(it.mean()), "iterations_median": float(np.median(it)),
+             "iterations_max": int(it.max()), "iterations_hist": np.bincount(it, minlength=15).tolist(),
+             "converged_fraction": float(np.mean(status == socp.Status.CONVERGED)), "tiles": {}}
+        for t in args.tiles:
+            tmax = it[: it.size // t * t].reshape(-1, t).max(axis=1)
+            r["tiles"][str(t)] = {"tile_max_mean": float(tmax.mean()), "tile_max_median": float(np.median(tmax)),
+                                  "tiles_at_cap_fraction": float(np.mean(tmax >= 14)),
+                                  "work_ratio_tile_over_lane": float(tmax.mean() / it.mean())}
+        out["results"][name] = r
+        print(f"{name:9s} lanes: mean {r['iterations_mean']:.2f} median {r['iterations_median']:.0f} "
+              f"max {r['iterations_max']}; " + "; ".join(
+                  f"tile {t}: max mean {v['tile_max_mean']:.2f} (x{v['work_ratio_tile_over_lane']:.2f}), "
+                  f"at cap {v['tiles_at_cap_fraction']:.3f}" for t, v in r["tiles"].items())
+              + f"; converged {r['converged_fraction']:.4f}", flush=True)
+    write_json(args.out, out)
+
+
+if __name__ == "__main__":
+    main()
