@@ -84,6 +84,15 @@ def _accuracy(x, converged, progs_np, refs):
     }
 
 
+def session_defaults(f64: bool) -> dict:
+    """--defaults: the SolverSettings overrides that restore earlier sessions' defaults."""
+    s10 = dict(elastic_dual_tol=None, backtrack=())
+    cert8 = dict(certificate_tol=1e-6 if f64 else 1e-4, stop_stalled=False, **s10)
+    return {"current": {}, "session10": s10, "session9": dict(stop_stalled=False, **s10),
+            "session8": cert8,
+            "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True, **cert8)}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 1024, 8192, 65536])
@@ -189,11 +198,7 @@ def main(argv=None):
     args.blocks = list(dict.fromkeys(args.blocks))  # a repeated entry would overwrite its own names
     kel_modes = list(dict.fromkeys(args.kernel_elastic)) if args.kernel != "xla" else ["off"]
     args.defaults = list(dict.fromkeys(args.defaults))
-    s10 = dict(elastic_dual_tol=None, backtrack=())
-    cert8 = dict(certificate_tol=1e-6 if f64 else 1e-4, stop_stalled=False, **s10)
-    starts = {"current": {}, "session10": s10, "session9": dict(stop_stalled=False, **s10),
-              "session8": cert8,
-              "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True, **cert8)}
+    starts = session_defaults(f64)
     for el, cs in ((e, c) for e in args.elimination for c in args.defaults):
         for blk in args.blocks:
             d_s, d_p = (dims, pdims) if blk == "on" else (dims.replace(blocks=()), pdims.replace(blocks=()))

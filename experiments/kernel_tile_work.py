@@ -17,7 +17,7 @@ tests/test_socp.py::test_pallas_kernel_equals_xla_path), under today's defaults,
 9's and session 7's (bench_allocation.py --defaults): per-lane iteration counts, and per
 tile of 8 and 16 consecutive lanes the largest, with the statuses.
 
-Usage: JAX_PLATFORMS=cpu .venv/bin/python experiments/kernel_tile_work.py \
+Usage: JAX_PLATFORMS=cpu .venv/bin/python -m experiments.kernel_tile_work \
     --out docs/results/issue3/session14/kernel_tile_work.json
 """
 
@@ -32,12 +32,10 @@ import numpy as np
 from cooptele.allocation import random_problems as rp
 from cooptele.allocation import socp
 from cooptele.fileio import write_json
+from experiments.bench_allocation import session_defaults
 
 # As experiments/bench_allocation.py --defaults (float32 values).
-_S10 = dict(elastic_dual_tol=None, backtrack=())
-_CERT8 = dict(certificate_tol=1e-4, stop_stalled=False, **_S10)
-DEFAULTS = {"current": {}, "session9": dict(stop_stalled=False, **_S10),
-            "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True, **_CERT8)}
+DEFAULTS = {k: v for k, v in session_defaults(False).items() if k in ("current", "session9", "session7")}
 
 
 def main(argv=None):

@@ -11,27 +11,49 @@ rounds of one timed call per variant. Session 14 (2-core CPU, batch 16384): 261e
 
 Usage: JAX_PLATFORMS=cpu PYTHONPATH=. .venv/bin/python experiments/time_main_phase_layout.py 16384 cur,s7,cur_noblk,s7_noblk
 """
+from __future__ import annotations
+
 import sys
 import time
-import jax, jax.numpy as jnp, numpy as np
-jax.config.update("jax_enable_x64", False)
-from cooptele.allocation import random_problems as rp, socp
-B = int(sys.argv[1]); variants = sys.argv[2].split(",")
-dims = rp.allocation_dims(3)
-keys = jax.random.split(jax.random.PRNGKey(0), B)
-progs = jax.jit(jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32)))(keys)
-poly = jax.vmap(lambda p: rp.polyhedral_outer(p, dims)[0])(progs)
-pdims = rp.polyhedral_outer(jax.tree.map(lambda a: a[0], progs), dims)[1]
-base = socp.F32.replace(tol=1e-4, iterations=14, elastic=False)
-S7 = dict(cold_start="lstsq", compact_after=8, refine_predictor=True, certificate_tol=1e-4, stop_stalled=False, elastic_dual_tol=None, backtrack=())
-V = {"old": {}, "cur": {}, "s7": S7}
-fns = {}
-for v in variants:
-    st = base.replace(**V[v.split("_")[0]])
-    d = pdims.replace(blocks=()) if v.endswith("_noblk") else pdims
-    fns[v] = jax.jit(lambda p, st=st, d=d: socp.solve_batch(p, d, elim=jax.vmap(rp.wrench_elimination)(p.A, p.b), settings=st, chunk=None))
-    x, info = fns[v](poly); jax.block_until_ready(x)
-    print(v, "median it", float(np.median(np.asarray(info.iterations))), "mean", float(np.mean(np.asarray(info.iterations))), flush=True)
-for r in range(3):
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cooptele.allocation import random_problems as rp
+from cooptele.allocation import socp
+
+# session 7's float32 defaults, as experiments/bench_allocation.py --defaults session7 (kept
+# literal here: the ``old`` checkout has no session_defaults to import)
+S7 = dict(cold_start="lstsq", compact_after=8, refine_predictor=True, certificate_tol=1e-4, stop_stalled=False,
+          elastic_dual_tol=None, backtrack=())
+VARIANTS = {"old": {}, "cur": {}, "s7": S7}
+
+
+def main(batch: int, variants: list[str]):
+    jax.config.update("jax_enable_x64", False)
+    dims = rp.allocation_dims(3)
+    keys = jax.random.split(jax.random.PRNGKey(0), batch)
+    progs = jax.jit(jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32)))(keys)
+    poly = jax.vmap(lambda p: rp.polyhedral_outer(p, dims)[0])(progs)
+    pdims = rp.polyhedral_outer(jax.tree.map(lambda a: a[0], progs), dims)[1]
+    base = socp.F32.replace(tol=1e-4, iterations=14, elastic=False)
+    fns = {}
     for v in variants:
-        t = time.perf_counter(); jax.block_until_ready(fns[v](poly)[0]); print(r, v, round(time.perf_counter() - t, 3), flush=True)
+        st = base.replace(**VARIANTS[v.split("_")[0]])
+        d = pdims.replace(blocks=()) if v.endswith("_noblk") else pdims
+        fns[v] = jax.jit(lambda p, st=st, d=d: socp.solve_batch(
+            p, d, elim=jax.vmap(rp.wrench_elimination)(p.A, p.b), settings=st, chunk=None))
+        x, info = fns[v](poly)
+        jax.block_until_ready(x)
+        it = np.asarray(info.iterations)
+        print(v, "median it", float(np.median(it)), "mean", float(np.mean(it)), flush=True)
+    for r in range(3):
+        for v in variants:
+            t = time.perf_counter()
+            jax.block_until_ready(fns[v](poly)[0])
+            print(r, v, round(time.perf_counter() - t, 3), flush=True)
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]), sys.argv[2].split(","))
