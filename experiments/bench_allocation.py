@@ -24,6 +24,8 @@ a CPU).
 from __future__ import annotations
 
 import argparse
+import ast
+import dataclasses
 import importlib.metadata as md
 import os
 import platform
@@ -93,6 +95,29 @@ def session_defaults(f64: bool) -> dict:
             "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True, **cert8)}
 
 
+def parse_variants(specs, taken) -> dict:
+    """--variant NAME:KEY=VALUE[,KEY=VALUE...] -> {NAME: {KEY: value}}; keys must be SolverSettings fields."""
+    fields = {f.name for f in dataclasses.fields(socp.SolverSettings)}
+    out = {}
+    for spec in specs:
+        name, sep, body = spec.partition(":")
+        if not sep or not name.isidentifier() or name in taken or name in out:
+            raise SystemExit(f"--variant {spec!r}: expected NAME:KEY=VALUE[,...] with a new identifier NAME "
+                             f"(not one of {sorted(set(taken) | set(out))})")
+        over = {}
+        for item in filter(None, body.split(",")):
+            key, eq, val = item.partition("=")
+            if not eq or key not in fields:
+                raise SystemExit(f"--variant {spec!r}: {item!r} is not KEY=VALUE with KEY a SolverSettings field "
+                                 f"({', '.join(sorted(fields))})")
+            try:
+                over[key] = ast.literal_eval(val)
+            except (ValueError, SyntaxError):
+                raise SystemExit(f"--variant {spec!r}: the value of {key} ({val!r}) is not a Python literal")
+        out[name] = over
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 1024, 8192, 65536])
@@ -135,6 +160,9 @@ def main(argv=None):
                          "certificate at 1e-6 in float64, 1e-4 in float32), session7 = those before session 8 (also "
                          "CVXOPT's cold start, compact_after 8, the predictor solve refined), for an A/B in one run; several: "
                          "the first plain, a later entry with the suffix _<entry>")
+    ap.add_argument("--variant", action="append", default=[], metavar="NAME:KEY=VALUE[,KEY=VALUE...]",
+                    help="ours: one more set of SolverSettings overrides, run after the --defaults entries under the "
+                         "suffix _NAME (values as Python literals), e.g. --variant ca3:compact_after=3; repeatable")
     ap.add_argument("--qpax-max-iter", type=int, default=30)
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
     ap.add_argument("--osqp-max-batch", type=int, default=1024, help="OSQP is slow; skip larger batches")
@@ -199,6 +227,9 @@ def main(argv=None):
     kel_modes = list(dict.fromkeys(args.kernel_elastic)) if args.kernel != "xla" else ["off"]
     args.defaults = list(dict.fromkeys(args.defaults))
     starts = session_defaults(f64)
+    for name, over in parse_variants(args.variant, starts).items():
+        starts[name] = over
+        args.defaults.append(name)
     for el, cs in ((e, c) for e in args.elimination for c in args.defaults):
         for blk in args.blocks:
             d_s, d_p = (dims, pdims) if blk == "on" else (dims.replace(blocks=()), pdims.replace(blocks=()))
@@ -297,7 +328,7 @@ def main(argv=None):
                 "elastic_iterations": settings.elastic_iterations,
                 "chunk": chunk,
                 "buffer": args.buffer or (4 * chunk if chunk else None),  # solve_batch's default
-                "compact_after": settings.compact_after,
+                "compact_after": socp.compaction_start(settings),
                 "cold_start": settings.cold_start,
                 "defaults": {cs: dict(starts[cs], names="plain" if cs == args.defaults[0] else "suffix _" + cs)
                              for cs in args.defaults},

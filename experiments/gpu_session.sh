@@ -39,6 +39,12 @@
 #                                       # and the XLA path under the current defaults, session 9's (stalled lanes not
 #                                       # stopped) and session 7's (CVXOPT's start, certificate 1e-4: session 6's
 #                                       # conditions), batch 65536, 3 repeats, no qpax (~2 min)
+#   bash experiments/gpu_session.sh Q   # session 15: the XLA path's straggler buffers, whose defaults were tuned on
+#                                       # the CPU's 8-lane chunks: compact_after 3 / 4 / 5 (default) / 7 and
+#                                       # compact_fraction 1/16, 1/8 (default), 1/4, batch 65536, 3 repeats (~3 min)
+#   bash experiments/gpu_session.sh R   # session 15: today's defaults (compact_after 3 on a GPU) against session
+#                                       # 14's (5), polyhedral and SOCP, with qpax; kernel_buffers (the kernel on the
+#                                       # XLA path's straggler buffers) against the kernel alone (~4 min)
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
@@ -116,6 +122,16 @@ elif [ "$stage" = P ]; then  # session 14: the kernel's main phase under three g
   run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
       --defaults current session9 session7 --out "$OUT/bench_allocation_gpu_f32_kernel_defaults_65536.json"
+elif [ "$stage" = Q ]; then  # session 15: the XLA path's straggler buffers on a GPU (tuned on CPU chunks)
+  run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp qpax --variant ca3:compact_after=3 --variant ca4:compact_after=4 \
+      --variant ca7:compact_after=7 --variant cf16:compact_fraction=0.0625 --variant cf4:compact_fraction=0.25 \
+      --out "$OUT/bench_allocation_gpu_f32_xla_compaction_65536.json"
+elif [ "$stage" = R ]; then  # session 15: today's defaults (compact_after 3 on a GPU) against session 14's (5), the SOCP
+  # too, with qpax; the kernel finishing the XLA path's straggler buffers (kernel_buffers) against the kernel alone
+  run 330 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
+      --variant kb:kernel_buffers=True --variant ca5:compact_after=5 --out "$OUT/bench_allocation_gpu_f32_R_65536.json"
 elif [ "$stage" = K ]; then  # session 9: the default kernel configuration with qpax and the XLA path, then the
   # same with XLA's command buffers (CUDA graphs) extended to while loops and conditionals: the elastic phase runs
   # on the XLA path, whose per-iteration kernel launches may bound it at these small buffers

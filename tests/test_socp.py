@@ -405,6 +405,35 @@ def test_infeasibility_certificate_stops_only_infeasible_lanes():
     np.testing.assert_allclose(np.asarray(x1), np.asarray(x0), rtol=1e-9, atol=1e-9)
 
 
+def _polyhedral_lanes():
+    """37 polyhedral problems (feasible, planted-active, infeasible) and their ConeDims."""
+    progs, _, _ = problems()
+    n = progs.q.shape[0]
+    idx = np.r_[0:13, N_RANDOM:N_RANDOM + 12, n - 12:n]
+    sub = jax.tree.map(lambda a: a[idx], progs)
+    poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, DIMS)[0])(sub)
+    return poly, rp.polyhedral_outer(lane(sub, 0), DIMS)[1]
+
+
+def test_pallas_kernel_on_buffers_equals_xla_path():
+    """kernel_buffers: the first compact_after iterations of every lane on the XLA path, the
+    kernel (Pallas' interpreter) on the straggler buffers only: the XLA path's statuses,
+    solutions and iteration counts, and the kernel is in the program."""
+    poly, pdims = _polyhedral_lanes()
+    st = socp.F64.replace(tol=1e-9, iterations=30, compact_after=3)
+    sk = st.replace(kernel="pallas", kernel_lanes=8, kernel_buffers=True)
+    xa, ia = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))(poly)
+    xk, ik = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=sk))(poly)
+    assert "pallas_call" in str(jax.make_jaxpr(lambda p: socp.solve_batch(p, pdims, settings=sk))(poly))
+    status, its = np.asarray(ia.status), np.asarray(ia.iterations)
+    assert np.sum((its > 3) & (status == socp.Status.CONVERGED)) >= 5  # buffers ran, and converged lanes there
+    np.testing.assert_array_equal(np.asarray(ik.status), status)
+    conv = status == socp.Status.CONVERGED
+    np.testing.assert_allclose(np.asarray(xk)[conv], np.asarray(xa)[conv], rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(xk)[~conv], np.asarray(xa)[~conv], rtol=1e-5, atol=1e-5)
+    assert np.max(np.abs(np.asarray(ik.iterations) - its)) <= 1
+
+
 def test_pallas_kernel_equals_xla_path():
     """kernel="pallas" (the fused QP kernel of pallas_qp, here in Pallas' interpreter) on
     polyhedral problems: the same statuses, solutions and SolverInfo as the XLA path, on
@@ -412,12 +441,7 @@ def test_pallas_kernel_equals_xla_path():
     phases (main k = 3, elastic k = 9 with kernel_elastic, blocked rows and dense ones;
     the default, main phase only, too); jax.vmap(solve) reaches the kernel too; its gradient equals the XLA path's on
     converged lanes."""
-    progs, _, _ = problems()
-    n = progs.q.shape[0]
-    idx = np.r_[0:13, N_RANDOM:N_RANDOM + 12, n - 12:n]
-    sub = jax.tree.map(lambda a: a[idx], progs)
-    poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, DIMS)[0])(sub)
-    pdims = rp.polyhedral_outer(lane(sub, 0), DIMS)[1]
+    poly, pdims = _polyhedral_lanes()
     st = socp.F64.replace(tol=1e-9, iterations=30)
     sp = st.replace(kernel="pallas", kernel_lanes=16, kernel_elastic=True)
     xa, ia = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))(poly)
@@ -461,6 +485,11 @@ def test_pallas_settings_are_checked():
         socp.F64.replace(kernel_warps=3)
     with pytest.raises(ValueError, match=r"backtrack must hold step fractions in \(0, 1\)"):
         socp.F64.replace(backtrack=(0.5, 1.0))
+    with pytest.raises(ValueError, match="compact_after must be None or an int >= 1"):
+        socp.F64.replace(compact_after=0)
+    # compact_after None: by the backend the solve is traced for; an int is kept
+    assert (socp.compaction_start(socp.F64, "cpu"), socp.compaction_start(socp.F64, "gpu")) == (5, 3)
+    assert socp.compaction_start(socp.F64.replace(compact_after=7), "gpu") == 7
 
 
 def test_cold_starts_agree():

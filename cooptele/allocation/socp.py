@@ -118,7 +118,7 @@ from cooptele.struct import pytree_dataclass, static_field
 
 # Public API (the solver's, and the cone and linear-algebra helpers it re-exports).
 __all__ = ["F32", "F64", "ConeDims", "ConeProgram", "Elimination", "SolverInfo", "SolverSettings", "Status", "cone_violation",
-           "eliminate", "elimination_from_nullspace", "elastic_run_settings", "nt_scaling", "solve", "solve_batch", "spd_solve"]
+           "compaction_start", "eliminate", "elimination_from_nullspace", "elastic_run_settings", "nt_scaling", "solve", "solve_batch", "spd_solve"]
 
 
 class Status(enum.IntEnum):
@@ -212,7 +212,16 @@ class SolverSettings:
         iterations, and the elastic phase runs on such buffers too, each buffer
         stopping as soon as all its lanes converged. Per lane the arithmetic is
         that of the plain fixed-count loop; only the work on converged lanes is
-        saved. compact_fraction = 0 turns it off.
+        saved. compact_fraction = 0 turns it off. None (the default) picks by
+        the backend the solve is traced for (:func:`compaction_start`): 5 on the
+        CPU, where a buffer's iteration costs in proportion to its lanes, 3 on a
+        GPU, where a buffer's iteration is bound by its kernel launches, not its
+        lanes (with the start at x_p 88 % of the benchmark's lanes are done after 3). On one H200 (float32,
+        batch 65536, polyhedral, XLA path) 3 gave 9.7-10.7 M solves/s in the main
+        phase against 8.1-8.4 at 5, complete 6.0-6.5 against 5.4-5.6; 2 and 1 fill
+        many buffers (3.1-3.9 M/s) and 4 and 7 lie between (docs/performance.md,
+        session 15). On the CPU (float64, batch 8192, chunks of 8) 3 was no better
+        than 5.
       fused_linear: with linear cones only (a QP), iterate with the stacked row
         reductions of ``_run_lin`` (same method and tests, 6 reductions per
         iteration instead of about 25, 83 XLA kernels instead of 143). Off by
@@ -263,6 +272,14 @@ class SolverSettings:
         than the XLA path there (0.35-0.43 vs 0.27 us per problem of the batch)
         and took about 110 s to compile (dense rows, session 6); with blocked rows
         (``ConeDims.blocks``) it did not compile within 480 s on one H200 (session 14).
+      kernel_buffers: with kernel="pallas" and straggler buffers (compact_after <
+        iterations, at least 8 lanes), the main phase's first ``compact_after``
+        iterations run on the XLA path over every lane, and the kernel finishes only
+        the stragglers, in the buffers (off: the kernel runs every iteration of every
+        lane, with no buffers). On a GPU the XLA path's buffers of few lanes are bound
+        by kernel launches per iteration, the kernel's tiles by their slowest lane:
+        this gives the whole batch to the first and the long tail to the second.
+        Same per-lane arithmetic either way.
     """
 
     iterations: int = static_field(default=20)
@@ -277,7 +294,7 @@ class SolverSettings:
     refine: bool = static_field(default=True)
     dual_tol: float | None = static_field(default=None)
     step_fraction: float = static_field(default=0.99)
-    compact_after: int = static_field(default=5)
+    compact_after: int | None = static_field(default=None)
     compact_fraction: float = static_field(default=0.125)
     fused_linear: bool = static_field(default=False)
     certificate_tol: float = static_field(default=1e-3)
@@ -287,6 +304,7 @@ class SolverSettings:
     kernel_lanes: int = static_field(default=16)
     kernel_warps: int = static_field(default=4)
     kernel_elastic: bool = static_field(default=False)
+    kernel_buffers: bool = static_field(default=False)
     cold_start: str = static_field(default="particular")
     refine_predictor: bool = static_field(default=False)
     stop_stalled: bool = static_field(default=True)
@@ -297,6 +315,8 @@ class SolverSettings:
             raise ValueError(f"SolverSettings.cold_start must be 'particular' or 'lstsq', got {self.cold_start!r}")
         if not all(0.0 < f < 1.0 for f in self.backtrack):
             raise ValueError(f"SolverSettings.backtrack must hold step fractions in (0, 1), got {self.backtrack!r}")
+        if self.compact_after is not None and self.compact_after < 1:
+            raise ValueError(f"SolverSettings.compact_after must be None or an int >= 1, got {self.compact_after}")
         if self.kernel not in ("xla", "pallas"):
             raise ValueError(f"SolverSettings.kernel must be 'xla' or 'pallas', got {self.kernel!r}")
         if self.kernel_lanes < 1 or self.kernel_lanes & (self.kernel_lanes - 1):
@@ -812,14 +832,25 @@ def _map_chunks(fn, tree, chunk, lanes_first=False):
     return jax.tree.map(back, lax.map(fn, jax.tree.map(to, tree)))
 
 
+def compaction_start(settings, backend=None):
+    """The iterations every lane runs before stragglers go to buffers (SolverSettings.compact_after;
+    None: 5 on the CPU, 3 on an accelerator; backend: default jax.default_backend(), read at trace time)."""
+    if settings.compact_after is not None:
+        return settings.compact_after
+    return 5 if (backend or jax.default_backend()) == "cpu" else 3
+
+
 def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None):
     """Main phase; returns (solution, elimination). chunk: the first ``compact_after``
     iterations run ``chunk`` lanes at a time (cache); cap: lanes per straggler buffer
     (0: no buffers). prep: (prog, elim, x0) of a batch-major chunk -> lane-last,
     prepared program and elimination (see _forward); then the data are batch-major."""
-    if pallas_qp.supported(settings, lay):
+    kernel = pallas_qp.supported(settings, lay)
+    if kernel and not settings.kernel_buffers:
         cap = 0  # each lane of the kernel iterates until done: no straggler buffers
-    k0 = min(settings.compact_after, settings.iterations) if cap else settings.iterations
+    k0 = min(compaction_start(settings), settings.iterations) if cap else settings.iterations
+    # kernel_buffers: the first k0 iterations of every lane on the XLA path, the kernel on the buffers
+    head_settings = settings.replace(kernel="xla") if kernel and k0 < settings.iterations else settings
 
     def head(t):
         p, e, x = t if prep is None else prep(*t)
@@ -830,7 +861,7 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None)
             it = _warm_start(core, jnp.zeros_like(core.q), lay, settings.warm_margin)
         else:
             it = _warm_start(core, _coords(e.N, x - e.x_p), lay, settings.warm_margin)
-        it, (rx, rz, gap) = _run(core, it, lay, degree, settings, k0, refine=settings.refine)
+        it, (rx, rz, gap) = _run(core, it, lay, degree, head_settings, k0, refine=settings.refine)
         return core, e, (it, _amax(rz), _amax(rx), gap)
 
     if chunk:
