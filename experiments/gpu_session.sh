@@ -45,6 +45,9 @@
 #   bash experiments/gpu_session.sh R   # session 15: today's defaults (compact_after 3 on a GPU) against session
 #                                       # 14's (5), polyhedral and SOCP, with qpax; kernel_buffers (the kernel on the
 #                                       # XLA path's straggler buffers) against the kernel alone (~4 min)
+#   bash experiments/gpu_session.sh S   # session 15: the dense elastic kernel (--kernel-elastic on --blocks off)
+#                                       # against the XLA elastic phase, with and without kernel_buffers (~6-9 min:
+#                                       # two elastic kernels to compile)
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
@@ -132,6 +135,11 @@ elif [ "$stage" = R ]; then  # session 15: today's defaults (compact_after 3 on 
   run 330 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
       --variant kb:kernel_buffers=True --variant ca5:compact_after=5 --out "$OUT/bench_allocation_gpu_f32_R_65536.json"
+elif [ "$stage" = S ]; then  # session 15: the dense elastic kernel (110 s to compile in session 6) since the float32
+  # elastic dual floor (13 iterations instead of 40 on the CPU), with the main phase as in kernel_buffers
+  run 560 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 2 --interleave \
+      --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --kernel-elastic off on \
+      --blocks off --variant kb:kernel_buffers=True --out "$OUT/bench_allocation_gpu_f32_S_65536.json"
 elif [ "$stage" = K ]; then  # session 9: the default kernel configuration with qpax and the XLA path, then the
   # same with XLA's command buffers (CUDA graphs) extended to while loops and conditionals: the elastic phase runs
   # on the XLA path, whose per-iteration kernel launches may bound it at these small buffers

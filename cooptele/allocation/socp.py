@@ -259,11 +259,12 @@ class SolverSettings:
         per tile of ``kernel_lanes`` lanes (:mod:`cooptele.allocation.pallas_qp`;
         Triton on a GPU, Pallas' interpreter elsewhere, which is for tests only);
         each lane iterates until it is done, so no straggler buffers run in the
-        main phase. Programs with second-order cones always use "xla". On one
-        H100 (float32, batch 65536, session 6) the main phase ran 2.0-2.4x the
-        XLA path's rate (12-14.5 M solves/s); on one H200 with session 14's
-        defaults it ran 6.6-7.6 M/s against the XLA path's 6.6-8.9, no faster
-        (why is not yet known), hence not the default (docs/performance.md).
+        main phase (unless ``kernel_buffers``). Programs with second-order cones
+        always use "xla". On one H100 (float32, batch 65536, session 6) the main
+        phase ran 2.0-2.4x the XLA path's rate (12-14.5 M solves/s); on one H200 it
+        ran 6.6-7.7 M/s under today's defaults and session 7's alike (sessions 14,
+        15), slower than the XLA path's main phase with compact_after 3 there
+        (9.5-10.6), hence not the default (docs/performance.md).
       kernel_lanes, kernel_warps: lanes per kernel tile (a power of two) and Triton
         warps per tile (16 x 4 and 8 x 2 measured alike in the main phase; 8 x 2
         better for the complete solve).
