@@ -216,12 +216,12 @@ class SolverSettings:
         the backend the solve is traced for (:func:`compaction_start`): 5 on the
         CPU, where a buffer's iteration costs in proportion to its lanes, 3 on a
         GPU, where a buffer's iteration is bound by its kernel launches, not its
-        lanes (with the start at x_p 88 % of the benchmark's lanes are done after 3). On one H200 (float32,
-        batch 65536, polyhedral, XLA path) 3 gave 9.7-10.7 M solves/s in the main
-        phase against 8.1-8.4 at 5, complete 6.0-6.5 against 5.4-5.6; 2 and 1 fill
-        many buffers (3.1-3.9 M/s) and 4 and 7 lie between (docs/performance.md,
-        session 15). On the CPU (float64, batch 8192, chunks of 8) 3 was no better
-        than 5.
+        lanes (with the start at x_p 88 % of the benchmark's lanes are done after 3).
+        On one H200 (float32, batch 65536, polyhedral, XLA path; medians of four
+        calls) 3 gave 9.5-10.6 M solves/s in the main phase against 8.1-8.4 at 5,
+        complete 5.8-6.3 against 5.4-5.6; 4 lay between them, 7 below 5, and 2 and 1
+        fill many buffers (3.1-3.9 M/s) (docs/performance.md, session 15). On the
+        CPU (float64, batch 8192, chunks of 8) 3 was no better than 5.
       fused_linear: with linear cones only (a QP), iterate with the stacked row
         reductions of ``_run_lin`` (same method and tests, 6 reductions per
         iteration instead of about 25, 83 XLA kernels instead of 143). Off by
