@@ -415,16 +415,43 @@ def _polyhedral_lanes():
     return poly, rp.polyhedral_outer(lane(sub, 0), DIMS)[1]
 
 
+def _pallas_lane_extents(closed):
+    """The padded lane extent of every pallas_call in a (closed) jaxpr, sub-jaxprs included
+    (its third operand is c0, shape (lanes,); see pallas_qp.run)."""
+    from jax.extend import core as jcore
+
+    found = []
+
+    def walk(jaxpr):
+        for eqn in jaxpr.eqns:
+            if eqn.primitive.name == "pallas_call":
+                found.append(eqn.invars[2].aval.shape[-1])
+            for v in eqn.params.values():
+                for sub in v if isinstance(v, (tuple, list)) else (v,):
+                    if isinstance(sub, jcore.ClosedJaxpr):
+                        walk(sub.jaxpr)
+                    elif isinstance(sub, jcore.Jaxpr):
+                        walk(sub)
+
+    walk(closed.jaxpr)
+    return found
+
+
 def test_pallas_kernel_on_buffers_equals_xla_path():
     """kernel_buffers: the first compact_after iterations of every lane on the XLA path, the
     kernel (Pallas' interpreter) on the straggler buffers only: the XLA path's statuses,
-    solutions and iteration counts, and the kernel is in the program."""
+    solutions and iteration counts; the kernel runs on the buffers' lanes, not the batch's."""
     poly, pdims = _polyhedral_lanes()
     st = socp.F64.replace(tol=1e-9, iterations=30, compact_after=3)
     sk = st.replace(kernel="pallas", kernel_lanes=8, kernel_buffers=True)
     xa, ia = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))(poly)
     xk, ik = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=sk))(poly)
-    assert "pallas_call" in str(jax.make_jaxpr(lambda p: socp.solve_batch(p, pdims, settings=sk))(poly))
+    # 37 lanes: buffers of ceil(37 / 8) = 5 lanes, one tile of 8; without kernel_buffers the
+    # kernel takes the whole batch (5 tiles, 40 lanes)
+    trace = lambda s: jax.make_jaxpr(lambda p: socp.solve_batch(p, pdims, settings=s))(poly)  # noqa: E731
+    assert _pallas_lane_extents(trace(sk)) == [8]
+    assert _pallas_lane_extents(trace(sk.replace(kernel_buffers=False))) == [40]
+    assert _pallas_lane_extents(trace(st)) == []
     status, its = np.asarray(ia.status), np.asarray(ia.iterations)
     assert np.sum((its > 3) & (status == socp.Status.CONVERGED)) >= 5  # buffers ran, and converged lanes there
     np.testing.assert_array_equal(np.asarray(ik.status), status)
