@@ -95,6 +95,11 @@ def session_defaults(f64: bool) -> dict:
             "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True, **cert8)}
 
 
+def kernel_keys(over: dict) -> dict:
+    """The kernel_* entries of a settings override (they apply to the kernel entries only)."""
+    return {k: v for k, v in over.items() if k.startswith("kernel")}
+
+
 def parse_variants(specs, taken) -> dict:
     """--variant NAME:KEY=VALUE[,KEY=VALUE...] -> {NAME: {KEY: value}}; keys must be SolverSettings fields."""
     fields = {f.name for f in dataclasses.fields(socp.SolverSettings)}
@@ -246,10 +251,13 @@ def main(argv=None):
                         continue
                     if "socp" not in args.skip and first_kel:
                         solvers["socp" + sfx + nm] = (_compile(lambda p, st=st, el=el, d=d_s: ours(p, d, st, el)), "socp")
+                    # a variant's kernel_* keys override the kernel options (its tile, kernel_elastic)
                     pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps,
-                                     kernel_elastic=kel == "on")
+                                     kernel_elastic=kel == "on").replace(**kernel_keys(starts[cs]))
                     solvers["ours_poly" + sfx + nm] = (_compile(lambda p, st=pst, el=el, d=d_p: ours(p, d, st, el)), "poly")
-                    if args.kernel != "xla" and args.xla_twin and first_kel:
+                    # the xla twin of a variant that sets kernel_* keys only is the plain entry's: not rerun
+                    twin_differs = cs == args.defaults[0] or set(starts[cs]) - set(kernel_keys(starts[cs]))
+                    if args.kernel != "xla" and args.xla_twin and first_kel and twin_differs:
                         solvers["ours_poly_xla" + sfx + nm] = (
                             _compile(lambda p, st=st, el=el, d=d_p: ours(p, d, st, el)), "poly")
     notes = {}
@@ -360,7 +368,12 @@ def main(argv=None):
         for b in args.batches:
             live = {nm: (fn, _place(jax.tree.map(lambda a: a[:b], progs_all if kind == "socp" else poly_all)))
                     for nm, (fn, kind) in solvers.items() if not (nm == "jaxopt_osqp" and b > args.osqp_max_batch)}
-            outs = {nm: jax.block_until_ready(fn(d)) for nm, (fn, d) in live.items()}  # compile + warm-up
+            outs, first = {}, {}
+            for nm, (fn, d) in live.items():  # compile + warm-up
+                t0 = time.perf_counter()
+                outs[nm] = jax.block_until_ready(fn(d))
+                first[nm] = time.perf_counter() - t0
+                print(f"  warm-up {nm:12s} batch {b:6d}: {first[nm]:.1f} s (compile + run)", flush=True)
             times = {nm: [] for nm in live}
             for r in range(args.repeats):  # odd rounds in reverse order: no solver always runs first
                 for nm, (fn, d) in (list(live.items()) if r % 2 == 0 else list(live.items())[::-1]):
@@ -369,7 +382,7 @@ def main(argv=None):
                     times[nm].append(time.perf_counter() - t0)
                     print(f"  round {r} {nm:12s} batch {b:6d}: {b / times[nm][-1]:10.0f} solves/s", flush=True)
             for nm in live:
-                pre[(nm, b)] = (times[nm], outs[nm])
+                pre[(nm, b)] = (times[nm], outs[nm], first[nm])
             del live, outs
 
     for name, (fn, kind) in solvers.items():
@@ -379,8 +392,9 @@ def main(argv=None):
             if name == "jaxopt_osqp" and b > args.osqp_max_batch:
                 continue
             data = _place(jax.tree.map(lambda a: a[:b], data_all))
+            first_s = None
             if args.interleave:
-                ts, out = pre[(name, b)]
+                ts, out, first_s = pre[(name, b)]
             else:
                 ts, out = _timeit(fn, (data,), args.repeats if b < 65536 else max(2, args.repeats // 2))
             t = float(np.median(ts))
@@ -400,6 +414,7 @@ def main(argv=None):
                 "converged_fraction": float(np.mean(conv)),
                 "iterations_median": float(np.median(it)),
                 "iterations_max": int(np.max(it)),
+                "first_call_s": first_s,  # compile + the warm-up call (--interleave only)
             }
             print(f"{name:12s} batch {b:6d}: {b / t:10.0f} solves/s  converged {np.mean(conv):.3f}", flush=True)
         # accuracy on the first accuracy_n lanes (one separate call)

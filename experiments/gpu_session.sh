@@ -48,6 +48,11 @@
 #   bash experiments/gpu_session.sh S   # session 15: the dense elastic kernel (--kernel-elastic on --blocks off)
 #                                       # against the XLA elastic phase, with and without kernel_buffers (~6-9 min:
 #                                       # two elastic kernels to compile)
+#   bash experiments/gpu_session.sh T   # session 16: the kernel's tile in the main phase (session 6 ran 16x4 and 8x2
+#                                       # only): one lane per tile (1x4, 1x2) up to 4x4, against 8x2, the XLA path,
+#                                       # kernel_buffers, the SOCP problems and qpax, batch 65536 (~4 min)
+#   bash experiments/gpu_session.sh U   # session 16: the dense elastic kernel's tile (kernel_elastic_lanes/warps):
+#                                       # 1x4 and 2x4 against the XLA elastic phase (~5-8 min: two elastic kernels)
 # Wheels the image lacks travel in .whl (git-ignored; carry [".whl"]), fetched with
 #   bash ../shared/tools/gpu-wheels.sh .whl mujoco==4.0.1 mujoco-mjx==3.17.0 jaxopt==0.8.5 pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 \
 #     typing-inspection==0.4.5 typing-extensions==4.16.0 qpax==0.1.4 mujoco-studio-wasm==4.0.1 websockets==17.4
@@ -140,6 +145,19 @@ elif [ "$stage" = S ]; then  # session 15: the dense elastic kernel (110 s to co
   run 560 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 2 --interleave \
       --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --kernel-elastic off on \
       --blocks off --variant kb:kernel_buffers=True --out "$OUT/bench_allocation_gpu_f32_S_65536.json"
+elif [ "$stage" = T ]; then  # session 16: the main phase's kernel tile; a tile runs until its slowest lane is done
+  run 420 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
+      --variant t1x4:kernel_lanes=1,kernel_warps=4 --variant t1x2:kernel_lanes=1,kernel_warps=2 \
+      --variant t2x4:kernel_lanes=2,kernel_warps=4 --variant t4x4:kernel_lanes=4,kernel_warps=4 \
+      --variant t2x2:kernel_lanes=2,kernel_warps=2 --variant kb:kernel_buffers=True \
+      --out "$OUT/bench_allocation_gpu_f32_T_65536.json"
+elif [ "$stage" = U ]; then  # session 16: the dense elastic kernel at one or two lanes per tile (8x2 in session 6)
+  run 570 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --blocks off \
+      --variant e1x4:kernel_elastic=True,kernel_elastic_lanes=1,kernel_elastic_warps=4 \
+      --variant e2x4:kernel_elastic=True,kernel_elastic_lanes=2,kernel_elastic_warps=4 \
+      --out "$OUT/bench_allocation_gpu_f32_U_65536.json"
 elif [ "$stage" = K ]; then  # session 9: the default kernel configuration with qpax and the XLA path, then the
   # same with XLA's command buffers (CUDA graphs) extended to while loops and conditionals: the elastic phase runs
   # on the XLA path, whose per-iteration kernel launches may bound it at these small buffers

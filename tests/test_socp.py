@@ -415,9 +415,10 @@ def _polyhedral_lanes():
     return poly, rp.polyhedral_outer(lane(sub, 0), DIMS)[1]
 
 
-def _pallas_lane_extents(closed):
+def _pallas_lane_extents(closed, tiles=False):
     """The padded lane extent of every pallas_call in a (closed) jaxpr, sub-jaxprs included
-    (its third operand is c0, shape (lanes,); see pallas_qp.run)."""
+    (its third operand is c0, shape (lanes,); see pallas_qp.run); tiles: (extent, lanes per
+    tile) pairs, the tile from the call's grid (one program per tile)."""
     from jax.extend import core as jcore
 
     found = []
@@ -425,7 +426,8 @@ def _pallas_lane_extents(closed):
     def walk(jaxpr):
         for eqn in jaxpr.eqns:
             if eqn.primitive.name == "pallas_call":
-                found.append(eqn.invars[2].aval.shape[-1])
+                n = eqn.invars[2].aval.shape[-1]
+                found.append((n, n // eqn.params["grid_mapping"].grid[0]) if tiles else n)
             for v in eqn.params.values():
                 for sub in v if isinstance(v, (tuple, list)) else (v,):
                     if isinstance(sub, jcore.ClosedJaxpr):
@@ -459,6 +461,28 @@ def test_pallas_kernel_on_buffers_equals_xla_path():
     np.testing.assert_allclose(np.asarray(xk)[conv], np.asarray(xa)[conv], rtol=1e-8, atol=1e-8)
     np.testing.assert_allclose(np.asarray(xk)[~conv], np.asarray(xa)[~conv], rtol=1e-5, atol=1e-5)
     assert np.max(np.abs(np.asarray(ik.iterations) - its)) <= 1
+
+
+def test_pallas_elastic_tile_equals_xla_path():
+    """kernel_elastic_lanes / kernel_elastic_warps: the elastic kernel (dense 9-column rows) on
+    tiles of one lane while the main phase's kernel keeps tiles of 8 (Pallas' interpreter):
+    the XLA path's statuses, solutions and iteration counts; the traced program holds the
+    two kernels with those tiles."""
+    poly, pdims = _polyhedral_lanes()
+    dd = pdims.replace(blocks=())
+    st = socp.F64.replace(tol=1e-9, iterations=30)
+    sk = st.replace(kernel="pallas", kernel_lanes=8, kernel_elastic=True, kernel_elastic_lanes=1, kernel_elastic_warps=4)
+    trace = lambda s: jax.make_jaxpr(lambda p: socp.solve_batch(p, dd, settings=s))(poly)  # noqa: E731
+    # main phase: 37 lanes in tiles of 8 (40); elastic phase: a buffer of 16 lanes in tiles of 1, or of 8 by default
+    assert _pallas_lane_extents(trace(sk), tiles=True) == [(40, 8), (16, 1)]
+    assert _pallas_lane_extents(trace(sk.replace(kernel_elastic_lanes=None)), tiles=True) == [(40, 8), (16, 8)]
+    xa, ia = jax.jit(lambda p: socp.solve_batch(p, dd, settings=st))(poly)
+    xk, ik = jax.jit(lambda p: socp.solve_batch(p, dd, settings=sk))(poly)
+    status = np.asarray(ia.status)
+    assert set(status) >= {socp.Status.CONVERGED, socp.Status.INFEASIBLE}
+    np.testing.assert_array_equal(np.asarray(ik.status), status)
+    np.testing.assert_allclose(np.asarray(xk), np.asarray(xa), rtol=1e-5, atol=1e-5)
+    assert np.max(np.abs(np.asarray(ik.iterations) - np.asarray(ia.iterations))) <= 1
 
 
 def test_pallas_kernel_equals_xla_path():
@@ -510,6 +534,14 @@ def test_pallas_settings_are_checked():
         socp.F64.replace(kernel_lanes=12)
     with pytest.raises(ValueError, match="kernel_warps must be a power of two"):
         socp.F64.replace(kernel_warps=3)
+    with pytest.raises(ValueError, match="kernel_elastic_lanes must be a power of two >= 1 or None"):
+        socp.F64.replace(kernel_elastic_lanes=6)
+    with pytest.raises(ValueError, match="kernel_elastic_warps must be a power of two >= 1 or None"):
+        socp.F64.replace(kernel_elastic_warps=0)
+    # the elastic phase's tile: its own where set, else the main phase's; the XLA path without kernel_elastic
+    e = socp.elastic_run_settings(socp.F64.replace(kernel="pallas", kernel_elastic=True, kernel_elastic_lanes=1))
+    assert (e.kernel, e.kernel_lanes, e.kernel_warps) == ("pallas", 1, socp.F64.kernel_warps)
+    assert socp.elastic_run_settings(socp.F64.replace(kernel="pallas", kernel_elastic_lanes=1)).kernel == "xla"
     with pytest.raises(ValueError, match=r"backtrack must hold step fractions in \(0, 1\)"):
         socp.F64.replace(backtrack=(0.5, 1.0))
     with pytest.raises(ValueError, match="compact_after must be None or an int >= 1"):

@@ -273,6 +273,12 @@ class SolverSettings:
         than the XLA path there (0.35-0.43 vs 0.27 us per problem of the batch)
         and took about 110 s to compile (dense rows, session 6); with blocked rows
         (``ConeDims.blocks``) it did not compile within 480 s on one H200 (session 14).
+      kernel_elastic_lanes, kernel_elastic_warps: the elastic kernel's tile (None: as
+        kernel_lanes, kernel_warps). Its dense rows are 9 x 128 coefficients per lane:
+        a tile of 8 lanes on 2 warps holds 16 elements of each (rows, lanes) array per
+        thread (G alone 144), one lane on 4 warps one. Only the elastic lanes (3.5 % of
+        the benchmark's) have work, so few tiles run, and per-thread work and registers,
+        not the number of tiles, should set its time (not yet measured on a GPU).
       kernel_buffers: with kernel="pallas" and straggler buffers (compact_after <
         iterations, at least 8 lanes), the main phase's first ``compact_after``
         iterations run on the XLA path over every lane, and the kernel finishes only
@@ -305,6 +311,8 @@ class SolverSettings:
     kernel_lanes: int = static_field(default=16)
     kernel_warps: int = static_field(default=4)
     kernel_elastic: bool = static_field(default=False)
+    kernel_elastic_lanes: int | None = static_field(default=None)
+    kernel_elastic_warps: int | None = static_field(default=None)
     kernel_buffers: bool = static_field(default=False)
     cold_start: str = static_field(default="particular")
     refine_predictor: bool = static_field(default=False)
@@ -320,10 +328,13 @@ class SolverSettings:
             raise ValueError(f"SolverSettings.compact_after must be None or an int >= 1, got {self.compact_after}")
         if self.kernel not in ("xla", "pallas"):
             raise ValueError(f"SolverSettings.kernel must be 'xla' or 'pallas', got {self.kernel!r}")
-        if self.kernel_lanes < 1 or self.kernel_lanes & (self.kernel_lanes - 1):
-            raise ValueError(f"SolverSettings.kernel_lanes must be a power of two >= 1, got {self.kernel_lanes}")
-        if self.kernel_warps < 1 or self.kernel_warps & (self.kernel_warps - 1):
-            raise ValueError(f"SolverSettings.kernel_warps must be a power of two >= 1, got {self.kernel_warps}")
+        for name in ("kernel_lanes", "kernel_warps", "kernel_elastic_lanes", "kernel_elastic_warps"):
+            v = getattr(self, name)
+            if v is None and name.startswith("kernel_elastic"):
+                continue
+            if v < 1 or v & (v - 1):
+                what = "a power of two >= 1" + (" or None" if name.startswith("kernel_elastic") else "")
+                raise ValueError(f"SolverSettings.{name} must be {what}, got {v}")
 
 
 F64 = SolverSettings()
@@ -896,11 +907,16 @@ def elastic_run_settings(settings):
     """The settings the elastic phase's iterations run under, derived from the solve's.
 
     The certificate test at ``elastic_certificate_tol``, the dual test at
-    ``elastic_dual_tol`` (when set), and the XLA path unless ``kernel_elastic``.
+    ``elastic_dual_tol`` (when set), and the XLA path unless ``kernel_elastic`` (then
+    the kernel's tile is ``kernel_elastic_lanes`` x ``kernel_elastic_warps``, where set).
     Experiment scripts that run the elastic iterations alone use this too."""
     dual = settings.dual_tol if settings.elastic_dual_tol is None else settings.elastic_dual_tol
     run_st = settings.replace(certificate_tol=settings.elastic_certificate_tol, dual_tol=dual)
-    return run_st if settings.kernel_elastic else run_st.replace(kernel="xla")  # see kernel_elastic
+    if not settings.kernel_elastic:
+        return run_st.replace(kernel="xla")  # see kernel_elastic
+    lanes, warps = settings.kernel_elastic_lanes, settings.kernel_elastic_warps
+    return run_st.replace(kernel_lanes=settings.kernel_lanes if lanes is None else lanes,
+                          kernel_warps=settings.kernel_warps if warps is None else warps)
 
 
 def _phase2(prog, elim, sol1, dims, settings, active=None):
