@@ -80,6 +80,10 @@ mkdir -p "$OUT"
     --target /tmp/site .whl/*.whl; } && export PYTHONPATH=/tmp/site:$PWD || exit 1
 export PYTHONUNBUFFERED=1 JAX_PLATFORMS=cuda XLA_PYTHON_CLIENT_PREALLOCATE=false
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu_$stage.txt"
+# clocks, power cap, MIG and other processes: what could make one card of a kind slower than another
+nvidia-smi --query-gpu=clocks.sm,clocks.max.sm,clocks.mem,power.draw,power.limit,mig.mode.current,compute_mode,utilization.gpu,memory.used \
+  --format=csv 2>&1 | tee -a "$OUT/gpu_$stage.txt"
+nvidia-smi --query-compute-apps=pid,process_name,used_memory --format=csv 2>&1 | tee -a "$OUT/gpu_$stage.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$OUT/gpu_$stage.txt"
 run() { local t=$1; shift; echo "== $*"; timeout "$t" "$@" 2>&1 | grep -v -i warn | tail -80; echo "rc=${PIPESTATUS[0]}"; }
 if [ "$stage" = A ]; then
