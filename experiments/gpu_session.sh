@@ -52,7 +52,9 @@
 #                                       # only): one lane per tile (1x4, 1x2) up to 4x4, against 8x2, the XLA path,
 #                                       # kernel_buffers, the SOCP problems and qpax, batch 65536 (~4 min)
 #   bash experiments/gpu_session.sh U   # session 16: the dense elastic kernel's tile (kernel_elastic_lanes/warps):
-#                                       # 1x4 and 2x4 against the XLA elastic phase (~5-8 min: two elastic kernels)
+#                                       # one lane on 1 and on 4 warps, each in a run of its own against the XLA
+#                                       # elastic phase (~5-9 min: an elastic kernel took 110 s to compile at 8x2)
+#   bash experiments/gpu_session.sh W   # U with the tiles 1x2 and 2x4
 #   bash experiments/gpu_session.sh V   # session 16: the XLA elastic phase's rows, blocked (default) against dense,
 #                                       # and dense with the stacked reductions of fused_linear (fewer kernels per
 #                                       # iteration, for a launch-bound phase): elastic = complete - main phase (~2 min)
@@ -167,12 +169,15 @@ elif [ "$stage" = V ]; then  # session 16: the XLA elastic phase: blocked / dens
   run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp qpax --blocks on off --variant fl:fused_linear=True \
       --out "$OUT/bench_allocation_gpu_f32_V_65536.json"
-elif [ "$stage" = U ]; then  # session 16: the dense elastic kernel at one or two lanes per tile (8x2 in session 6)
-  run 570 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
-      --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --blocks off \
-      --variant e1x4:kernel_elastic=True,kernel_elastic_lanes=1,kernel_elastic_warps=4 \
-      --variant e2x4:kernel_elastic=True,kernel_elastic_lanes=2,kernel_elastic_warps=4 \
-      --out "$OUT/bench_allocation_gpu_f32_U_65536.json"
+elif [ "$stage" = U ] || [ "$stage" = W ]; then  # session 16: the dense elastic kernel on one lane per tile (8x2 in
+  # session 6); one process per tile, so that a compile past its timeout loses that tile only
+  tiles="1x1 1x4"; [ "$stage" = W ] && tiles="1x2 2x4"
+  for t in $tiles; do
+    run 270 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+        --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --blocks off \
+        --variant "e${t/x/_}:kernel_elastic=True,kernel_elastic_lanes=${t%x*},kernel_elastic_warps=${t#*x}" \
+        --out "$OUT/bench_allocation_gpu_f32_${stage}_e${t}_65536.json"
+  done
 elif [ "$stage" = K ]; then  # session 9: the default kernel configuration with qpax and the XLA path, then the
   # same with XLA's command buffers (CUDA graphs) extended to while loops and conditionals: the elastic phase runs
   # on the XLA path, whose per-iteration kernel launches may bound it at these small buffers
