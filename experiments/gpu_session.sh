@@ -55,6 +55,8 @@
 #                                       # one lane on 1 and on 4 warps, each in a run of its own against the XLA
 #                                       # elastic phase (~5-9 min: an elastic kernel took 110 s to compile at 8x2)
 #   bash experiments/gpu_session.sh W   # U with the tiles 1x2 and 2x4
+#   bash experiments/gpu_session.sh X   # session 16, the least device time (~9 min): T without the SOCP, with the tile
+#                                       # 1x1, then the elastic kernel on 1x1 tiles against the XLA elastic phase
 #   bash experiments/gpu_session.sh V   # session 16: the XLA elastic phase's rows, blocked (default) against dense,
 #                                       # and dense with the stacked reductions of fused_linear (fewer kernels per
 #                                       # iteration, for a launch-bound phase): elastic = complete - main phase (~2 min)
@@ -165,6 +167,17 @@ elif [ "$stage" = T ]; then  # session 16: the main phase's kernel tile; a tile 
       --variant t2x4:kernel_lanes=2,kernel_warps=4 --variant t4x4:kernel_lanes=4,kernel_warps=4 \
       --variant t2x2:kernel_lanes=2,kernel_warps=2 --variant kb:kernel_buffers=True \
       --out "$OUT/bench_allocation_gpu_f32_T_65536.json"
+elif [ "$stage" = X ]; then  # session 16, the least device time: T without the SOCP (tiles 1x4, 1x2, 1x1, 2x2 and
+  # kernel_buffers against 8x2, the XLA path and qpax), then the elastic kernel on tiles of one lane on one warp
+  run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
+      --variant t1x4:kernel_lanes=1,kernel_warps=4 --variant t1x2:kernel_lanes=1,kernel_warps=2 \
+      --variant t1x1:kernel_lanes=1,kernel_warps=1 --variant t2x2:kernel_lanes=2,kernel_warps=2 \
+      --variant kb:kernel_buffers=True --out "$OUT/bench_allocation_gpu_f32_X_65536.json"
+  run 240 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --blocks off \
+      --variant e1_1:kernel_elastic=True,kernel_elastic_lanes=1,kernel_elastic_warps=1 \
+      --out "$OUT/bench_allocation_gpu_f32_X_e1x1_65536.json"
 elif [ "$stage" = V ]; then  # session 16: the XLA elastic phase: blocked / dense rows, fused_linear (stacked reductions)
   run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp qpax --blocks on off --variant fl:fused_linear=True \
