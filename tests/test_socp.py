@@ -485,6 +485,18 @@ def test_pallas_elastic_tile_equals_xla_path():
     assert np.max(np.abs(np.asarray(ik.iterations) - np.asarray(ia.iterations))) <= 1
 
 
+def test_pallas_kernel_trace_keeps_other_jit_caches():
+    """Tracing the kernel (Pallas' interpreter) must not change JAX's trace context: a
+    function jitted before it is not traced and compiled again at its next call."""
+    poly, pdims = _polyhedral_lanes()
+    g = jax.jit(lambda p: jnp.sum(p.h, axis=-1))
+    g(poly)
+    st = socp.F64.replace(kernel="pallas", kernel_lanes=8, iterations=3, elastic=False)
+    jax.block_until_ready(jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))(poly))
+    g(poly)
+    assert g._cache_size() == 1
+
+
 def test_pallas_kernel_equals_xla_path():
     """kernel="pallas" (the fused QP kernel of pallas_qp, here in Pallas' interpreter) on
     polyhedral problems: the same statuses, solutions and SolverInfo as the XLA path, on

@@ -39,6 +39,15 @@ from jax import lax
 from jax.experimental import pallas as pl
 from jax.experimental.pallas import triton as pltr
 
+# Registers a trace-context flag (pallas_fuser_disable_nested_fuse) at import. Pallas'
+# interpreter imports this module lazily, during the first trace of a kernel; the flag then
+# joined every jit cache key, so each function jitted before that was traced and compiled
+# again at its next call (measured: the first timed call of a benchmark entry, 20 s).
+try:
+    from jax.experimental.pallas import fuser  # noqa: F401
+except ImportError:  # a jax without it has no such flag either
+    pass
+
 from cooptele.allocation import unrolled
 
 
