@@ -6,6 +6,7 @@ solver tol 1e-10, so they are the exact-solution sensitivities to ~1e-6.
 """
 
 import functools
+import os
 
 import jax
 import jax.numpy as jnp
@@ -485,16 +486,33 @@ def test_pallas_elastic_tile_equals_xla_path():
     assert np.max(np.abs(np.asarray(ik.iterations) - np.asarray(ia.iterations))) <= 1
 
 
+_TRACE_CONTEXT_SCRIPT = """
+import jax, jax.numpy as jnp
+from cooptele.allocation import pallas_qp
+L, M, k = 8, 16, 3
+g = jax.jit(lambda h: jnp.sum(h, axis=0))
+h = jnp.ones((M, L))
+g(h)
+z = lambda *s: jnp.zeros(s)
+jax.block_until_ready(pallas_qp.run(jnp.eye(k)[:, :, None] * jnp.ones(L), z(k, L), z(L), z(k, M, L), h, z(k, L), h, h,
+                                    jnp.zeros(L, bool), jnp.zeros(L, jnp.int32), jnp.zeros(L, bool), degree=M, n_iter=1,
+                                    tol=1e-4, dual_tol=None, step_fraction=0.99, refine=False, cert_tol=1e-6, lanes=8))
+g(h)
+print(g._cache_size())
+"""
+
+
 def test_pallas_kernel_trace_keeps_other_jit_caches():
     """Tracing the kernel (Pallas' interpreter) must not change JAX's trace context: a
-    function jitted before it is not traced and compiled again at its next call."""
-    poly, pdims = _polyhedral_lanes()
-    g = jax.jit(lambda p: jnp.sum(p.h, axis=-1))
-    g(poly)
-    st = socp.F64.replace(kernel="pallas", kernel_lanes=8, iterations=3, elastic=False)
-    jax.block_until_ready(jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))(poly))
-    g(poly)
-    assert g._cache_size() == 1
+    function jitted before it is not traced and compiled again at its next call. In a fresh
+    process, as only the first kernel trace of a process could change it."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _TRACE_CONTEXT_SCRIPT], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-1] == "1", out.stdout
 
 
 def test_pallas_kernel_equals_xla_path():
@@ -550,6 +568,8 @@ def test_pallas_settings_are_checked():
         socp.F64.replace(kernel_elastic_lanes=6)
     with pytest.raises(ValueError, match="kernel_elastic_warps must be a power of two >= 1 or None"):
         socp.F64.replace(kernel_elastic_warps=0)
+    with pytest.raises(ValueError, match="kernel_lanes must be a power of two >= 1, got 8.0"):
+        socp.F64.replace(kernel_lanes=8.0)
     # the elastic phase's tile: its own where set, else the main phase's; the XLA path without kernel_elastic
     e = socp.elastic_run_settings(socp.F64.replace(kernel="pallas", kernel_elastic=True, kernel_elastic_lanes=1))
     assert (e.kernel, e.kernel_lanes, e.kernel_warps) == ("pallas", 1, socp.F64.kernel_warps)
