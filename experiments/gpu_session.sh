@@ -58,6 +58,7 @@
 #   bash experiments/gpu_session.sh X   # session 16, the least device time (~9 min): T without the SOCP, with the tile
 #                                       # 1x1, then the elastic kernel on 1x1 tiles against the XLA elastic phase
 #   bash experiments/gpu_session.sh Y   # session 16, ~3 min: today's defaults with qpax, the kernel at 8x2, 1x4, 1x1
+#   bash experiments/gpu_session.sh Z   # session 17, ~2.5 min: Y without the tile variants (today's defaults, qpax)
 #   bash experiments/gpu_session.sh V   # session 16: the XLA elastic phase's rows, blocked (default) against dense,
 #                                       # and dense with the stacked reductions of fused_linear (fewer kernels per
 #                                       # iteration, for a launch-bound phase): elastic = complete - main phase (~2 min)
@@ -185,6 +186,11 @@ elif [ "$stage" = Y ]; then  # session 16, the last device minutes: today's defa
       --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
       --variant t1x4:kernel_lanes=1,kernel_warps=4 --variant t1x1:kernel_lanes=1,kernel_warps=1 \
       --out "$OUT/bench_allocation_gpu_f32_Y_65536.json"
+elif [ "$stage" = Z ]; then  # session 17, a few device minutes only (~2.5 min): Y without its tile variants, i.e.
+  # today's defaults (the XLA path, and the kernel's main phase at 8x2 with the XLA elastic phase) with qpax
+  run 170 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 2 --interleave \
+      --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --xla-twin \
+      --out "$OUT/bench_allocation_gpu_f32_Z_65536.json"
 elif [ "$stage" = V ]; then  # session 16: the XLA elastic phase: blocked / dense rows, fused_linear (stacked reductions)
   run 300 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp qpax --blocks on off --variant fl:fused_linear=True \
