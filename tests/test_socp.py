@@ -570,6 +570,9 @@ def test_pallas_settings_are_checked():
         socp.F64.replace(kernel_elastic_warps=0)
     with pytest.raises(ValueError, match="kernel_lanes must be a power of two >= 1, got 8.0"):
         socp.F64.replace(kernel_lanes=8.0)
+    with pytest.raises(ValueError, match="kernel_warps must be a power of two >= 1, got True"):
+        socp.F64.replace(kernel_warps=True)
+    assert socp.F64.replace(kernel_lanes=np.int64(4)).kernel_lanes == 4  # numpy ints are ints
     # the elastic phase's tile: its own where set, else the main phase's; the XLA path without kernel_elastic
     e = socp.elastic_run_settings(socp.F64.replace(kernel="pallas", kernel_elastic=True, kernel_elastic_lanes=1))
     assert (e.kernel, e.kernel_lanes, e.kernel_warps) == ("pallas", 1, socp.F64.kernel_warps)

@@ -332,7 +332,7 @@ class SolverSettings:
             v = getattr(self, name)
             if v is None and name.startswith("kernel_elastic"):
                 continue
-            if not isinstance(v, int) or v < 1 or v & (v - 1):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 or v & (v - 1):
                 what = "a power of two >= 1" + (" or None" if name.startswith("kernel_elastic") else "")
                 raise ValueError(f"SolverSettings.{name} must be {what}, got {v}")
 
