@@ -20,7 +20,7 @@ demo: $(VENV)/.installed  ## fly the default scenario, write trajectory, metrics
 	$(VENV)/bin/cooptele fly $(CONFIG) --out $(OUT)
 
 test: $(VENV)/.installed  ## the whole test suite
-	$(PY) -m pytest -n $(WORKERS) -q tests
+	$(PY) -m pytest -n $(WORKERS) -q --durations=15 tests
 
 clean:
 	rm -rf $(VENV) runs
