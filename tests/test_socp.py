@@ -572,7 +572,8 @@ def test_pallas_settings_are_checked():
         socp.F64.replace(kernel_lanes=8.0)
     with pytest.raises(ValueError, match="kernel_warps must be a power of two >= 1, got True"):
         socp.F64.replace(kernel_warps=True)
-    assert socp.F64.replace(kernel_lanes=np.int64(4)).kernel_lanes == 4  # numpy ints are ints
+    lanes = socp.F64.replace(kernel_lanes=np.int64(4)).kernel_lanes  # numpy ints are ints
+    assert lanes == 4 and type(lanes) is int
     # the elastic phase's tile: its own where set, else the main phase's; the XLA path without kernel_elastic
     e = socp.elastic_run_settings(socp.F64.replace(kernel="pallas", kernel_elastic=True, kernel_elastic_lanes=1))
     assert (e.kernel, e.kernel_lanes, e.kernel_warps) == ("pallas", 1, socp.F64.kernel_warps)
