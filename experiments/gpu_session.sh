@@ -57,6 +57,7 @@
 #   bash experiments/gpu_session.sh W   # U with the tiles 1x2 and 2x4
 #   bash experiments/gpu_session.sh X   # session 16, the least device time (~9 min): T without the SOCP, with the tile
 #                                       # 1x1, then the elastic kernel on 1x1 tiles against the XLA elastic phase
+#   bash experiments/gpu_session.sh X2  # session 19, ~4 min: X's second run alone (the elastic kernel on 1x1 tiles)
 #   bash experiments/gpu_session.sh Y   # session 16, ~3 min: today's defaults with qpax, the kernel at 8x2, 1x4, 1x1
 #   bash experiments/gpu_session.sh Z   # session 17, ~2.5 min: Y without the tile variants (today's defaults, qpax)
 #   bash experiments/gpu_session.sh V   # session 16: the XLA elastic phase's rows, blocked (default) against dense,
@@ -176,6 +177,9 @@ elif [ "$stage" = X ]; then  # session 16, the least device time: T without the 
       --variant t1x4:kernel_lanes=1,kernel_warps=4 --variant t1x2:kernel_lanes=1,kernel_warps=2 \
       --variant t1x1:kernel_lanes=1,kernel_warps=1 --variant t2x2:kernel_lanes=2,kernel_warps=2 \
       --variant kb:kernel_buffers=True --out "$OUT/bench_allocation_gpu_f32_X_65536.json"
+  OUT="$OUT" bash "$0" X2
+elif [ "$stage" = X2 ]; then  # session 19: X's second run alone (~4 min): the elastic kernel on 1x1 tiles against
+  # the XLA elastic phase (both with the kernel's main phase at 8x2, dense elastic rows), no qpax
   run 240 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --blocks off \
       --variant e1_1:kernel_elastic=True,kernel_elastic_lanes=1,kernel_elastic_warps=1 \
