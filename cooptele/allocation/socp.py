@@ -335,8 +335,7 @@ class SolverSettings:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 or v & (v - 1):
                 what = "a power of two >= 1" + (" or None" if name.startswith("kernel_elastic") else "")
                 raise ValueError(f"SolverSettings.{name} must be {what}, got {v}")
-            if v is not None:  # a numpy int (e.g. from a sweep) is kept as a Python int: tile sizes are static
-                object.__setattr__(self, name, int(v))
+            object.__setattr__(self, name, int(v))  # a numpy int (e.g. from a sweep) kept as a Python int: tile sizes are static
 
 
 F64 = SolverSettings()
