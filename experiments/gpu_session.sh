@@ -58,6 +58,9 @@
 #   bash experiments/gpu_session.sh X   # session 16, the least device time (~9 min): T without the SOCP, with the tile
 #                                       # 1x1, then the elastic kernel on 1x1 tiles against the XLA elastic phase
 #   bash experiments/gpu_session.sh X2  # session 19, ~4 min: X's second run alone (the elastic kernel on 1x1 tiles)
+#   bash experiments/gpu_session.sh X3  # session 36, ~6 min: X2's configuration with the XLA path, qpax and jaxopt.OSQP
+#   bash experiments/gpu_session.sh X4  # session 36, ~2.5 min: kernel and XLA path, blocks declared against not
+#   bash experiments/gpu_session.sh X5  # session 36, ~3 min: X3 at batch 8192
 #   bash experiments/gpu_session.sh Y   # session 16, ~3 min: today's defaults with qpax, the kernel at 8x2, 1x4, 1x1
 #   bash experiments/gpu_session.sh Z   # session 17, ~2.5 min: Y without the tile variants (today's defaults, qpax)
 #   bash experiments/gpu_session.sh V   # session 16: the XLA elastic phase's rows, blocked (default) against dense,
@@ -184,6 +187,23 @@ elif [ "$stage" = X2 ]; then  # session 19: X's second run alone (~4 min): the e
       --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --blocks off \
       --variant e1_1:kernel_elastic=True,kernel_elastic_lanes=1,kernel_elastic_warps=1 \
       --out "$OUT/bench_allocation_gpu_f32_X_e1x1_65536.json"
+elif [ "$stage" = X3 ]; then  # session 36, after X2 on one H100 (complete solves 12.9 M/s with the elastic kernel on
+  # 1x1 tiles): that configuration beside the XLA path, qpax and jaxopt.OSQP on the same problems, in one run
+  # (dense elastic rows for every entry of ours: the blocked elastic kernel does not compile in 480 s), ~6 min
+  run 450 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --blocks off --xla-twin \
+      --variant e1_1:kernel_elastic=True,kernel_elastic_lanes=1,kernel_elastic_warps=1 \
+      --out "$OUT/bench_allocation_gpu_f32_X3_65536.json"
+elif [ "$stage" = X4 ]; then  # session 36: the kernel's main phase ran 6.1 M/s in X's first run (blocks declared)
+  # and 16 M/s in X3 (no blocks): blocks on against off in one run, kernel 8x2 and the XLA path, no qpax (~2.5 min)
+  run 240 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp qpax --kernel pallas --kernel-lanes 8 --kernel-warps 2 --blocks on off \
+      --xla-twin --out "$OUT/bench_allocation_gpu_f32_X4_65536.json"
+elif [ "$stage" = X5 ]; then  # session 36, the last device minutes: X3 at batch 8192 (~3 min)
+  run 270 python3 experiments/bench_allocation.py --precision f32 --batches 8192 --repeats 3 --interleave \
+      --skip clarabel jaxopt_osqp socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --blocks off --xla-twin \
+      --variant e1_1:kernel_elastic=True,kernel_elastic_lanes=1,kernel_elastic_warps=1 \
+      --out "$OUT/bench_allocation_gpu_f32_X5_8192.json"
 elif [ "$stage" = Y ]; then  # session 16, the last device minutes: today's defaults (XLA path, kernel 8x2) with qpax
   # and the kernel on tiles of one lane (1x4, 1x1), 2 repeats (~3 min)
   run 230 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 2 --interleave \

@@ -27,6 +27,10 @@ with ``SolverSettings.kernel_elastic``. Since then the elastic phase of a progra
 with ``ConeDims.blocks`` (the allocation: each row reads one vehicle) passes its
 rows blocked: 3 stored coefficients per row and the 9 x 9 basis T (``basis``,
 ``runs`` of :func:`run`), a third of the per-lane data of the dense 9-column rows.
+Session 36 (one H100, float32, batch 65536, dense rows, ConeDims without blocks):
+main phase on tiles of 8 lanes x 2 warps at 16.0-16.6 M/s, and with the elastic phase
+in the kernel on tiles of one lane and one warp, complete solves at 13.5 M/s
+(the XLA path: 4.7).
 """
 
 from __future__ import annotations

@@ -264,21 +264,27 @@ class SolverSettings:
         phase ran 2.0-2.4x the XLA path's rate (12-14.5 M solves/s); on one H200 it
         ran 6.6-7.7 M/s under today's defaults and session 7's alike (sessions 14,
         15), slower than the XLA path's main phase with compact_after 3 there
-        (9.5-10.6), hence not the default (docs/performance.md).
+        (9.5-10.6), hence not the default (docs/performance.md). Session 36 (one
+        H100) found declared ``ConeDims.blocks`` behind that: 6.2 M/s with them,
+        16.6 without, in one process (the XLA path 8.7 / 10.0).
       kernel_lanes, kernel_warps: lanes per kernel tile (a power of two) and Triton
         warps per tile (16 x 4 and 8 x 2 measured alike in the main phase; 8 x 2
         better for the complete solve).
       kernel_elastic: with kernel="pallas", run the elastic phase (9 unknowns) in
-        the kernel too. Off by default: on one H100 the elastic kernel was slower
-        than the XLA path there (0.35-0.43 vs 0.27 us per problem of the batch)
-        and took about 110 s to compile (dense rows, session 6); with blocked rows
-        (``ConeDims.blocks``) it did not compile within 480 s on one H200 (session 14).
+        the kernel too. On one H100 (session 36, float32, batch 65536, dense rows)
+        on tiles of one lane and one warp (``kernel_elastic_lanes=1``,
+        ``kernel_elastic_warps=1``) it takes 0.8 ms against 7.0 for the XLA elastic
+        phase: complete solves at 13.5 M/s, the fastest configuration measured (on
+        tiles of 8 lanes, session 6, it was slower than the XLA path). Off by
+        default: it compiles in about 100 s per batch shape, and with blocked rows
+        (``ConeDims.blocks``) it did not compile within 480 s on one H200 (session
+        14, tiles of 8), so use it on dims without blocks.
       kernel_elastic_lanes, kernel_elastic_warps: the elastic kernel's tile (None: as
         kernel_lanes, kernel_warps). Its dense rows are 9 x 128 coefficients per lane:
         a tile of 8 lanes on 2 warps holds 16 elements of each (rows, lanes) array per
         thread (G alone 144), one lane on 4 warps one. Only the elastic lanes (3.5 % of
-        the benchmark's) have work, so few tiles run, and per-thread work and registers,
-        not the number of tiles, should set its time (not yet measured on a GPU).
+        the benchmark's) have work, so few tiles run; one lane on one warp measured best
+        (session 36, above).
       kernel_buffers: with kernel="pallas" and straggler buffers (compact_after <
         iterations, at least 8 lanes), the main phase's first ``compact_after``
         iterations run on the XLA path over every lane, and the kernel finishes only
