@@ -58,7 +58,7 @@
 #   bash experiments/gpu_session.sh X   # session 16, the least device time (~9 min): T without the SOCP, with the tile
 #                                       # 1x1, then the elastic kernel on 1x1 tiles against the XLA elastic phase
 #   bash experiments/gpu_session.sh X2  # session 19, ~4 min: X's second run alone (the elastic kernel on 1x1 tiles)
-#   bash experiments/gpu_session.sh X3  # session 36, ~6 min: X2's configuration with the XLA path, qpax and jaxopt.OSQP
+#   bash experiments/gpu_session.sh X3  # session 36, ~3 min: X2's configuration with the XLA path and qpax
 #   bash experiments/gpu_session.sh X4  # session 36, ~2.5 min: kernel and XLA path, blocks declared against not
 #   bash experiments/gpu_session.sh X5  # session 36, ~3 min: X3 at batch 8192
 #   bash experiments/gpu_session.sh Y   # session 16, ~3 min: today's defaults with qpax, the kernel at 8x2, 1x4, 1x1
@@ -188,8 +188,9 @@ elif [ "$stage" = X2 ]; then  # session 19: X's second run alone (~4 min): the e
       --variant e1_1:kernel_elastic=True,kernel_elastic_lanes=1,kernel_elastic_warps=1 \
       --out "$OUT/bench_allocation_gpu_f32_X_e1x1_65536.json"
 elif [ "$stage" = X3 ]; then  # session 36, after X2 on one H100 (complete solves 12.9 M/s with the elastic kernel on
-  # 1x1 tiles): that configuration beside the XLA path, qpax and jaxopt.OSQP on the same problems, in one run
-  # (dense elastic rows for every entry of ours: the blocked elastic kernel does not compile in 480 s), ~6 min
+  # 1x1 tiles): that configuration beside the XLA path and qpax on the same problems, in one run (jaxopt.OSQP not
+  # skipped, but the benchmark stops it at batch 1024; dense elastic rows for every entry of ours: the blocked
+  # elastic kernel did not compile in 480 s), ~3 min (156 s on the H100)
   run 450 python3 experiments/bench_allocation.py --precision f32 --batches 65536 --repeats 3 --interleave \
       --skip clarabel socp --kernel pallas --kernel-lanes 8 --kernel-warps 2 --blocks off --xla-twin \
       --variant e1_1:kernel_elastic=True,kernel_elastic_lanes=1,kernel_elastic_warps=1 \

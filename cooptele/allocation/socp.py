@@ -264,9 +264,10 @@ class SolverSettings:
         phase ran 2.0-2.4x the XLA path's rate (12-14.5 M solves/s); on one H200 it
         ran 6.6-7.7 M/s under today's defaults and session 7's alike (sessions 14,
         15), slower than the XLA path's main phase with compact_after 3 there
-        (9.5-10.6), hence not the default (docs/performance.md). Session 36 (one
-        H100) found declared ``ConeDims.blocks`` behind that: 6.2 M/s with them,
-        16.6 without, in one process (the XLA path 8.7 / 10.0).
+        (9.5-10.6), hence not the default (docs/performance.md). The likely cause
+        (session 36, one H100, one process): declared ``ConeDims.blocks``, with
+        which the kernel's main phase ran 6.2 M/s against 16.6 without (the XLA
+        path 8.7 / 10.0).
       kernel_lanes, kernel_warps: lanes per kernel tile (a power of two) and Triton
         warps per tile (16 x 4 and 8 x 2 measured alike in the main phase; 8 x 2
         better for the complete solve).
