@@ -36,7 +36,8 @@ def main(batch: int = 64):
     a, b = counts["blocks"], counts["no blocks"]
     diff = {k: (a[k], b[k]) for k in sorted(set(a) | set(b)) if a[k] != b[k]}
     print("top-level primitives that differ (blocks, no blocks):", diff)
-    print("pallas_call operands equal:", operands["blocks"] == operands["no blocks"], operands["blocks"])
+    same = operands["blocks"] == operands["no blocks"]
+    print("pallas_call operands equal:", same, operands["blocks"])
 
 
 if __name__ == "__main__":
