@@ -1,12 +1,13 @@
-# The two set-up commands of the README. Both create .venv when absent.
+# The two set-up commands of the README (demo, test). Both create .venv when absent.
 VENV    ?= .venv
 PY      := $(VENV)/bin/python
 CONFIG  ?= configs/paper.yaml
 OUT     ?= runs/demo
 # CI has 2 cores: one pytest worker each.
 WORKERS ?= 2
+PYTEST  := $(PY) -m pytest -n $(WORKERS) -q --durations=15
 
-.PHONY: demo test venv clean
+.PHONY: demo test test-slow test-all venv clean
 
 $(VENV)/.installed: pyproject.toml
 	@test -x $(PY) || $$(scripts/find-python.sh) -m venv $(VENV)
@@ -19,8 +20,13 @@ venv: $(VENV)/.installed
 demo: $(VENV)/.installed  ## fly the default scenario, write trajectory, metrics and figures to $(OUT)
 	$(VENV)/bin/cooptele fly $(CONFIG) --out $(OUT)
 
-test: $(VENV)/.installed  ## the whole test suite
-	$(PY) -m pytest -n $(WORKERS) -q --durations=15 tests
+test: $(VENV)/.installed  ## the default tier: every module, under 10 minutes on 2 cores
+	$(PYTEST) -m "not slow" tests
+
+test-slow: $(VENV)/.installed  ## the long checks: Pallas interpreter, multi-process, long flights, float32 lanes
+	$(PYTEST) -m slow tests
+
+test-all: test test-slow  ## both tiers, as CI runs them
 
 clean:
-	rm -rf $(VENV) runs
+	rm -rf $(VENV) runs .cache

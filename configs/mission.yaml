@@ -1,4 +1,4 @@
-# The teleoperated mission of Sec. IV (issue 4): configs/paper.yaml plus a 60 s mission
+# The teleoperated mission of Sec. IV: configs/paper.yaml plus a 60 s mission
 # time limit and the master side written out (all values = the schema defaults).
 name: mission
 precision: float64

@@ -6,3 +6,5 @@ docstrings are the paper's.
 """
 
 __version__ = "0.1.0"
+
+from cooptele import _engine  # noqa: E402,F401  (imports MJX quietly before any module does)

@@ -1,4 +1,4 @@
-"""Commands of the teleoperated mission (issue 4), registered on the ``cooptele`` app:
+"""Commands of the teleoperated mission, registered on the ``cooptele`` app:
 
 * ``cooptele mission CONFIG --out DIR``: one operator flies the mission of Sec. IV;
   writes ``trajectory.npz``, ``config.yaml``, ``metrics.json``, Figs 6-8 and Fig. 9-like

@@ -13,7 +13,7 @@ Solvers, all on IDENTICAL problems from ``cooptele.allocation.random_problems``:
 Timing: compile excluded (one warm-up call), ``block_until_ready``, median of
 ``--repeats`` calls. Runs unchanged on a GPU (``jax.devices()[0]`` is recorded).
 
-Usage: python experiments/bench_allocation.py --batches 1 1024 8192 --out docs/results/bench_allocation_cpu.json
+Usage: python -m experiments.bench_allocation --batches 1 1024 8192 --out runs/bench/allocation_cpu.json
 
 ``--shard`` runs every JAX solver (ours, qpax, jaxopt.OSQP alike) under shard_map
 over all local devices, e.g. two XLA CPU devices, one per core, with
@@ -86,15 +86,6 @@ def _accuracy(x, converged, progs_np, refs):
     }
 
 
-def session_defaults(f64: bool) -> dict:
-    """--defaults: the SolverSettings overrides that restore earlier sessions' defaults."""
-    s10 = dict(elastic_dual_tol=None, backtrack=())
-    cert8 = dict(certificate_tol=1e-6 if f64 else 1e-4, stop_stalled=False, **s10)
-    return {"current": {}, "session10": s10, "session9": dict(stop_stalled=False, **s10),
-            "session8": cert8,
-            "session7": dict(cold_start="lstsq", compact_after=8, refine_predictor=True, **cert8)}
-
-
 def kernel_keys(over: dict) -> dict:
     """The kernel_* entries of a settings override (they apply to the kernel entries only)."""
     return {k: v for k, v in over.items() if k.startswith("kernel")}
@@ -126,7 +117,7 @@ def parse_variants(specs, taken) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 1024, 8192, 65536])
-    ap.add_argument("--out", default="docs/results/bench_allocation_cpu.json")
+    ap.add_argument("--out", default="runs/bench/allocation_cpu.json")
     ap.add_argument("--precision", choices=["f64", "f32"], default="f64")
     ap.add_argument("--tol", type=float, default=None, help="all solvers; default 1e-6 (f64) / 1e-4 (f32)")
     ap.add_argument("--ours-tol", type=float, default=None,
@@ -157,16 +148,8 @@ def main(argv=None):
                     help="ours: ConeDims.blocks declared (on: the elastic phase works on each row's vehicle, "
                          "lanes._BlockedG; linear cones only, the SOCP keeps dense rows) or not (off: dense 9-column "
                          "elastic rows); several: the first plain, a later 'off' with the suffix _dense ('on': _blocks)")
-    ap.add_argument("--defaults", choices=["current", "session10", "session9", "session8", "session7"], nargs="+", default=["current"],
-                    help="ours: the solver settings' defaults; session10 = those before session 11 (the float32 "
-                         "elastic phase's dual residual at tol: elastic_dual_tol None; no backtracking after a "
-                         "rejected step on second-order cones: backtrack ()), session9 = those before session 10 "
-                         "(also stalled lanes not stopped: stop_stalled off), session8 = those before session 9 (also the main phase's "
-                         "certificate at 1e-6 in float64, 1e-4 in float32), session7 = those before session 8 (also "
-                         "CVXOPT's cold start, compact_after 8, the predictor solve refined), for an A/B in one run; several: "
-                         "the first plain, a later entry with the suffix _<entry>")
     ap.add_argument("--variant", action="append", default=[], metavar="NAME:KEY=VALUE[,KEY=VALUE...]",
-                    help="ours: one more set of SolverSettings overrides, run after the --defaults entries under the "
+                    help="ours: one more set of SolverSettings overrides, run after the defaults under the "
                          "suffix _NAME (values as Python literals), e.g. --variant ca3:compact_after=3; repeatable")
     ap.add_argument("--qpax-max-iter", type=int, default=30)
     ap.add_argument("--osqp-maxiter", type=int, default=4000)
@@ -175,7 +158,7 @@ def main(argv=None):
     ap.add_argument("--interleave", action="store_true",
                     help="per batch, time the solvers in alternation (round r calls every solver once, odd rounds in "
                          "reverse order): run-to-run drift of a shared machine then hits all solvers alike, and no "
-                         "solver always runs first (session 9: the first read up to 13 %% low); medians per solver")
+                         "solver always runs first (the first call can read up to 13 %% low); medians per solver")
     ap.add_argument("--clarabel-n", type=int, default=200)
     ap.add_argument("--accuracy-n", type=int, default=200, help="lanes compared with Clarabel")
     ap.add_argument("--seed", type=int, default=0)
@@ -230,8 +213,8 @@ def main(argv=None):
     # simulation step); the plain entries include the elastic re-solve of infeasible lanes.
     args.blocks = list(dict.fromkeys(args.blocks))  # a repeated entry would overwrite its own names
     kel_modes = list(dict.fromkeys(args.kernel_elastic)) if args.kernel != "xla" else ["off"]
-    args.defaults = list(dict.fromkeys(args.defaults))
-    starts = session_defaults(f64)
+    args.defaults = ["current"]  # the solver's defaults (plain names), then each --variant (suffix _NAME)
+    starts = {"current": {}}
     for name, over in parse_variants(args.variant, starts).items():
         starts[name] = over
         args.defaults.append(name)
@@ -337,8 +320,7 @@ def main(argv=None):
                 "chunk": chunk,
                 "buffer": args.buffer or (4 * chunk if chunk else None),  # solve_batch's default
                 "compact_after": socp.compaction_start(settings),
-                "cold_start": settings.cold_start,
-                "defaults": {cs: dict(starts[cs], names="plain" if cs == args.defaults[0] else "suffix _" + cs)
+                "variants": {cs: dict(starts[cs], names="plain" if cs == args.defaults[0] else "suffix _" + cs)
                              for cs in args.defaults},
                 "fused_linear": settings.fused_linear,
                 "elimination": {el: ("random_problems.wrench_elimination" if el == "closed" else "socp Householder QR")

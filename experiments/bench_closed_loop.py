@@ -21,10 +21,10 @@ metrics in the carry); also per sample-step (physics steps per wall second).
 No downloads; runs unchanged on a GPU machine.
 
 Usage:
-  python experiments/bench_closed_loop.py --batches 1 8 64 512 --duration 2 --physics-only \
-      --out docs/results/bench_closed_loop_cpu.json
-  python experiments/bench_closed_loop.py --mode mission --config configs/mission.yaml \
-      --batches 1024 10000 --precision float32 --duration 30 --out docs/results/bench_mission_gpu.json
+  python -m experiments.bench_closed_loop --batches 1 8 64 512 --duration 2 --physics-only \
+      --out runs/bench/closed_loop_cpu.json
+  python -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml \
+      --batches 1024 10000 --precision float32 --duration 30 --out runs/bench/closed_loop_gpu_mission.json
 """
 
 from __future__ import annotations
@@ -39,14 +39,12 @@ import sys
 import time
 from pathlib import Path
 
+import jax
+import numpy as np
+
+from experiments import baseline_numpy as bl
+
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-
-from experiments import baseline_numpy as bl  # noqa: E402
 
 
 def _version(name):
@@ -295,7 +293,7 @@ def main(argv=None):
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--physics-only", action="store_true",
                     help="also time mjx.step alone (same steps, hover thrust): the physics share of the loop")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "bench_closed_loop_cpu.json"))
+    ap.add_argument("--out", default=str(ROOT / "runs" / "bench" / "closed_loop_cpu.json"))
     args = ap.parse_args(argv)
     args.baseline_samples = args.baseline_samples or 4 * (args.workers or os.cpu_count())
 

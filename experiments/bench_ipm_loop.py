@@ -1,13 +1,13 @@
-"""Cost of the constrained allocation inside the closed loop (issue 3), as JSON.
+"""Cost of the constrained allocation inside the closed loop, as JSON.
 
-Flies configs/paper.yaml (and the issue-3 "moderate" variant, where constraints
+Flies configs/paper.yaml (and a "moderate" variant, where constraints
 are active and some wrenches unreachable) for ``--duration`` s with 10 % contact
 offsets, ``jax.jit(jax.vmap(loop.fly))``, once with ``allocation.solver:
 closed_form`` (the baseline: what a user would run without the constraints) and
 once with ``ipm``, in the same run. Reports wall time per sample-step (compile
 excluded, median of ``--repeats``) and the allocator's iteration statistics.
 
-    .venv/bin/python experiments/bench_ipm_loop.py --batches 1 64 512 --out docs/results/issue3/ipm_in_loop.json
+    .venv/bin/python -m experiments.bench_ipm_loop --batches 1 64 512 --out runs/bench/ipm_in_loop.json
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ def main(argv=None):
                                                                  "reference is cut to this)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
-    ap.add_argument("--out", default=str(ROOT / "docs/results/issue3/ipm_in_loop.json"))
+    ap.add_argument("--out", default=str(ROOT / "runs/bench/ipm_in_loop.json"))
     args = ap.parse_args(argv)
     base = load_config(ROOT / "configs/paper.yaml")
     r = base.contacts.offset_fraction * base.object.characteristic_size

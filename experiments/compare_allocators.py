@@ -1,11 +1,11 @@
-"""Closed-form against constrained allocation in the loop (issue 3).
+"""Closed-form against constrained allocation in the loop.
 
 Flies configs/paper.yaml (and a stressed variant) with 10 % contact offsets
 for N samples per allocator and writes, side by side, the fraction of control
 steps in which each constraint of (13) is violated on the applied force, and
 the tracking error.
 
-    .venv/bin/python experiments/compare_allocators.py --samples 64 --out docs/results/issue3
+    .venv/bin/python -m experiments.compare_allocators --samples 64 --out runs/bench/allocators
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=64)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=ROOT / "docs/results/issue3")
+    ap.add_argument("--out", type=Path, default=ROOT / "runs/bench/allocators")
     ap.add_argument("--scenarios", nargs="*", default=list(SCENARIOS), choices=list(SCENARIOS))
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -76,7 +76,7 @@ def main():
                 diverged=int(np.sum(m.diverged)), wall_s=wall)
     lines.append(f"Closed-form vs constrained (ipm) allocation in the loop, {args.samples} samples with contact "
                  f"offsets up to 10 % of the object size (seed {args.seed}).\n")
-    lines.append("Command: `.venv/bin/python experiments/compare_allocators.py "
+    lines.append("Command: `.venv/bin/python -m experiments.compare_allocators "
                  f"--samples {args.samples} --seed {args.seed} --scenarios {' '.join(args.scenarios)}`\n")
     for scen, over in scenarios.items():
         lines.append(f"\n### {scen} {json.dumps(over) if over else '(configs/paper.yaml as is)'}\n")

@@ -4,7 +4,7 @@ For each (kernel_lanes, kernel_warps): solves/s of ours on the polyhedral alloca
 problems of bench_allocation (main phase and complete) at one batch, with the XLA path
 (kernel="xla") in the same run as the baseline.
 
-Usage (device tool): python experiments/sweep_pallas_tiles.py --precision f32 --out $OUT/sweep_f32.json
+Usage (device tool): python -m experiments.sweep_pallas_tiles --precision f32 --out $OUT/sweep_f32.json
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ def main(argv=None):
                     help="LANESxWARPS")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--kernel-elastic", action="store_true",
-                    help="the elastic phase in the kernel too (socp kernel_elastic; session 6's run); default: main phase only")
-    ap.add_argument("--out", default="sweep_pallas_tiles.json")
+                    help="the elastic phase in the kernel too (socp kernel_elastic); default: main phase only")
+    ap.add_argument("--out", default="runs/bench/sweep_pallas_tiles.json")
     args = ap.parse_args(argv)
     f64 = args.precision == "f64"
     jax.config.update("jax_enable_x64", f64)

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Print the path of a Python 3.12 interpreter (the project needs 3.12: see
-# ../shared/notes/mjx-facts.md). Tries PATH, then pyenv's installed versions.
+# docs/modeling.md, "Engine and versions"). Tries PATH, then pyenv's installed versions.
 set -u
 for c in python3.12 "$(command -v python3 || true)"; do
   [ -n "$c" ] || continue

@@ -1,32 +1,75 @@
-"""Shared test builders (compiled functions cached per config)."""
+"""Shared test builders.
+
+Every scripted flight of the suite runs in segments of ``SEGMENT`` control steps through
+ONE compiled ``loop.advance`` per team layout (and ``record`` flag), whatever its
+duration: XLA compile time, not flying, is most of the suite's time. The segments fly
+the same steps as ``loop.fly`` (tests/test_flight.py checks the two agree).
+"""
 
 import functools
+from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from cooptele.config import validate
+from cooptele.config import load_config, validate
 from cooptele.sim import build, loop
+from cooptele.sim import metrics as mx
 
-FLY = jax.jit(loop.fly, static_argnames="record")
+ROOT = Path(__file__).resolve().parents[1]
 PAPER = "configs/paper.yaml"
+SEGMENT = 100  # control steps per compiled call: 1 s at the paper's 100 Hz
+
+_start = jax.jit(loop.start)
+_advance = jax.jit(loop.advance, static_argnames="record")
+_start_batch = jax.jit(jax.vmap(loop.start, in_axes=(None, None, 0)))
+_advance_batch = jax.jit(jax.vmap(functools.partial(loop.advance, record=False),
+                                  in_axes=(0, None, 0, 0, None, None, None)))
 
 
 @functools.lru_cache(maxsize=None)
 def paper_cfg():
-    from pathlib import Path
-
-    from cooptele.config import load_config
-
-    return load_config(Path(__file__).resolve().parents[1] / PAPER)
+    return load_config(ROOT / PAPER)
 
 
 def paper_setup(duration=None, **overrides):
+    """``build.setup`` of configs/paper.yaml with dotted overrides; ``duration`` s a whole
+    number of segments (the flight's own duration when None)."""
     cfg = paper_cfg()
     if overrides:
-        raw = cfg.model_dump()
-        cfg = validate(raw, overrides)
+        cfg = validate(cfg.model_dump(), overrides)
     return build.setup(cfg, duration)
+
+
+def _segments(s):
+    if s.steps % SEGMENT:
+        raise ValueError(f"flight of {s.steps} control steps: use a whole number of {SEGMENT}-step segments")
+    return range(0, s.steps, SEGMENT)
+
+
+def fly(s, sample, record=True, start=None):
+    """(Metrics, StepLog or None) of ``loop.fly(s.model, s.params, sample, s.ref_p, s.ref_v)``.
+
+    ``start``: (plant model, grasp, Carry) to fly from instead of ``loop.start``'s."""
+    m, grasp, carry = _start(s.model, s.params, sample) if start is None else start
+    logs = []
+    for k0 in _segments(s):
+        sl = slice(k0, k0 + SEGMENT)
+        carry, log = _advance(m, s.params, grasp, carry, jnp.arange(k0, k0 + SEGMENT), s.ref_p[sl], s.ref_v[sl],
+                              record=record)
+        logs.append(log)
+    log = jax.tree.map(lambda *xs: np.concatenate(xs), *logs) if record else None
+    return mx.finalize(carry.acc, s.t_control), log
+
+
+def fly_batch(s, samples):
+    """Metrics (leading batch axis) of ``jax.vmap(loop.fly)`` over ``samples`` (record off)."""
+    m, grasp, carry = _start_batch(s.model, s.params, samples)
+    for k0 in _segments(s):
+        sl = slice(k0, k0 + SEGMENT)
+        carry = _advance_batch(m, s.params, grasp, carry, jnp.arange(k0, k0 + SEGMENT), s.ref_p[sl], s.ref_v[sl])[0]
+    return jax.vmap(lambda a: mx.finalize(a, s.t_control))(carry.acc)
 
 
 def offsets_at_max(cfg, n_samples, seed=0):

@@ -6,7 +6,7 @@ from cooptele.allocation import closed_form, ipm
 from cooptele.allocation.constraints import margins
 from cooptele.allocation.problem import AllocationProblem, Status
 
-from helpers import FLY, paper_setup
+from helpers import fly, paper_setup
 
 
 def test_ipm_equals_closed_form_where_no_constraint_is_active_and_plans_inside_chi():
@@ -15,7 +15,7 @@ def test_ipm_equals_closed_form_where_no_constraint_is_active_and_plans_inside_c
     logs = {}
     for solver in ("closed_form", "ipm"):
         s = paper_setup(duration=3.0, **{"allocation.solver": solver})
-        m, log = FLY(s.model, s.params, s.sample(off), s.ref_p, s.ref_v)
+        m, log = fly(s, s.sample(off))
         assert not bool(m.diverged)
         logs[solver] = (m, log)
     m, log = logs["ipm"]

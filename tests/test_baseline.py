@@ -28,9 +28,8 @@ from cooptele.sim import mission as ms
 
 from helpers import offsets_at_max, paper_setup
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/
-from experiments import baseline_mission as bm  # noqa: E402
-from experiments import baseline_numpy as bl  # noqa: E402
+from experiments import baseline_mission as bm
+from experiments import baseline_numpy as bl
 
 ROOT = Path(__file__).resolve().parents[1]
 

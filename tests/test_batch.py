@@ -16,12 +16,15 @@ from cooptele.batch import load_sweep, run
 from cooptele.batch.store import chunk_path
 from cooptele.config import ConfigError
 
+from helpers import fly
+
 ROOT = Path(__file__).resolve().parents[1]
 CI_SWEEP = ROOT / "configs/sweeps/offsets_ci.yaml"
 
 
 def _cli(args, devices=1, **kw):
-    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
+    env = dict(os.environ, JAX_PLATFORMS="cpu",
+               XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}")
     return subprocess.Popen([sys.executable, "-m", "cooptele.cli", *args], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
@@ -34,7 +37,7 @@ def _results(out: Path) -> pd.DataFrame:
 def reference(tmp_path_factory):
     """The uninterrupted run, in process."""
     out = tmp_path_factory.mktemp("ref") / "ref"
-    return run(load_sweep(CI_SWEEP), out)
+    return run(load_sweep(CI_SWEEP, chunk=2), out)  # chunks of 2, as the killed run below (one compiled shape)
 
 
 def test_results_have_one_row_per_sample_with_parameters_and_flags(reference):
@@ -49,7 +52,7 @@ def test_results_have_one_row_per_sample_with_parameters_and_flags(reference):
 
 
 def test_chunk_size_does_not_change_results(reference, tmp_path):
-    res = run(load_sweep(CI_SWEEP, chunk=3), tmp_path / "c3")
+    res = run(load_sweep(CI_SWEEP, chunk=3), tmp_path / "c3")  # padded to 4: a lax.map over two vmaps
     pd.testing.assert_frame_equal(res, reference, check_exact=True)
 
 
@@ -57,6 +60,7 @@ DEVICE_RTOL = 1e-12  # see docs/performance.md: XLA:CPU compiles the per-device 
 # differently when the host is split into several devices (last-ulp differences)
 
 
+@pytest.mark.slow
 def test_forced_device_counts_give_the_same_results(reference, tmp_path):
     procs = {k: _cli(["sweep", str(CI_SWEEP), "--out", str(tmp_path / f"d{k}")], devices=k) for k in (1, 2, 4)}
     got = {}
@@ -94,7 +98,8 @@ sys.exit(app(sys.argv[1:]))
 
 def test_resume_after_kill_equals_uninterrupted_run(reference, tmp_path):
     out = tmp_path / "killed"
-    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS="--xla_force_host_platform_device_count=1")
+    env = dict(os.environ, JAX_PLATFORMS="cpu",
+               XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=1")
     p = subprocess.run([sys.executable, "-c", _KILLED_AFTER_TWO_CHUNKS, "sweep", str(CI_SWEEP), "--out", str(out),
                         "--chunk", "2"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert p.returncode == -signal.SIGKILL, p.stderr
@@ -172,9 +177,7 @@ def test_shipped_kp_kd_grid_runs_with_summary_per_point(tmp_path):
 def test_shipped_epsilon_grid_with_timeseries_equal_to_the_flight_log_downsampled(tmp_path):
     """epsilon_ci keeps p, pos_err, att_err, f_alloc every 10 control steps: the rows equal
     a separately flown sample's StepLog at steps 0, 10, 20, ...; the metrics those of fly."""
-    import jax
-
-    from cooptele.sim import build, loop
+    from cooptele.sim import build
 
     sw = load_sweep(ROOT / "configs/sweeps/epsilon_ci.yaml")
     res = run(sw, tmp_path / "epsilon_ci")
@@ -187,7 +190,7 @@ def test_shipped_epsilon_grid_with_timeseries_equal_to_the_flight_log_downsample
     row = res[res["sample"] == g].iloc[0]
     s = build.setup(sw.configs[g // sw.spec.samples])
     off = np.array([[row[f"offset{i}_t_m"], row[f"offset{i}_z_m"]] for i in range(3)])
-    m, log = jax.jit(loop.fly)(s.model, s.params, s.sample(off), s.ref_p, s.ref_v)
+    m, log = fly(s, s.sample(off))
     mine = ts[ts["sample"] == g]
     np.testing.assert_array_equal(mine["step"].to_numpy(), np.arange(0, K, every))
     np.testing.assert_allclose(mine["pos_err"].to_numpy(), np.asarray(log.pos_err)[::every], rtol=1e-9, atol=1e-12)
@@ -238,6 +241,7 @@ def test_shipped_full_size_sweeps_validate():
         assert load_sweep(ROOT / f"configs/sweeps/{name}.yaml").total == total
 
 
+@pytest.mark.slow
 def test_two_local_processes_through_jax_distributed(reference, tmp_path):
     import socket
 

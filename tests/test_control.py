@@ -1,6 +1,5 @@
 """Control chain: hover balance (8)+(14), attitude controller (17)-(20)."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -8,12 +7,12 @@ import pytest
 from cooptele import so3
 from cooptele.sim import loop
 
-from helpers import FLY, paper_setup
+from helpers import fly, paper_setup
 
 
 def test_hover_balances_weight_and_holds_within_1mm_for_5s():
     s = paper_setup(duration=5.0, **{"reference.kind": "hover"})
-    m, log = FLY(s.model, s.params, s.sample(), s.ref_p, s.ref_v)
+    m, log = fly(s, s.sample())
     cfg = s.cfg
     weight = (cfg.object.mass + 3 * cfg.vehicles.mass) * 9.81
     f = np.asarray(log.f_alloc)  # (K, n, 3) world
@@ -29,14 +28,13 @@ def test_hover_balances_weight_and_holds_within_1mm_for_5s():
 
 
 def test_attitude_controller_recovers_30deg_tilt_within_1deg_in_1s():
-    s = paper_setup(duration=1.5, **{"reference.kind": "hover"})
+    s = paper_setup(duration=2.0, **{"reference.kind": "hover"})
     sample = s.sample()
     m, grasp, carry = loop.start(s.model, s.params, sample)
     tilt = so3.mat_to_quat(so3.rot_axis_angle(jnp.array([1.0, 1.0, 0.0]) / jnp.sqrt(2.0), jnp.deg2rad(30.0)))
     d = carry.data
     carry = carry.replace(data=d.replace(qpos=d.qpos.at[7:11].set(tilt)))
-    adv = jax.jit(loop.advance, static_argnames="record")
-    carry, log = adv(m, s.params, grasp, carry, jnp.arange(s.steps), s.ref_p, s.ref_v)
+    _, log = fly(s, sample, start=(m, grasp, carry))
     err = np.rad2deg(np.asarray(log.vehicle_att_err)[:, 0])
     t = np.asarray(log.t)
     assert err[0] == pytest.approx(30.0, abs=0.5)

@@ -8,7 +8,7 @@ import pytest
 from cooptele.config import validate
 from cooptele.sim import build, loop
 
-from helpers import FLY, offsets_at_max, paper_cfg, paper_setup
+from helpers import fly, fly_batch, offsets_at_max, paper_cfg, paper_setup
 
 BOUND = 0.30  # m, "maximum position error less than 30 cm" (Sec. IV)
 
@@ -20,7 +20,7 @@ def setup():
 
 def test_nominal_flight_within_papers_bound_and_reaches_target(setup):
     s = setup
-    m, log = FLY(s.model, s.params, s.sample(np.zeros((3, 2))), s.ref_p, s.ref_v)
+    m, log = fly(s, s.sample(np.zeros((3, 2))))
     assert not bool(m.diverged)
     assert float(m.max_position_error_m) < BOUND
     assert np.linalg.norm(np.asarray(log.p)[-1] - np.array([-7.0, 0, 0])) < 0.12  # completion radius
@@ -31,30 +31,39 @@ def test_flight_with_10_percent_contact_offsets_within_bound(setup):
     s = setup
     off = offsets_at_max(s.cfg, 4, seed=3)
     assert np.allclose(np.linalg.norm(off, axis=-1), 0.1 * 0.30)
-    batched = jax.jit(jax.vmap(lambda smp: loop.fly(s.model, s.params, smp, s.ref_p, s.ref_v, record=False)[0]))
-    m = batched(loop.Sample(offsets=np.asarray(off)))
+    m = fly_batch(s, loop.Sample(offsets=np.asarray(off)))
     assert not np.any(np.asarray(m.diverged))
     assert np.all(np.asarray(m.max_position_error_m) < BOUND), np.asarray(m.max_position_error_m)
     # a single vmapped lane equals the one-sample flight
-    m0, _ = FLY(s.model, s.params, loop.Sample(offsets=np.asarray(off[0])), s.ref_p, s.ref_v)
+    m0, _ = fly(s, loop.Sample(offsets=np.asarray(off[0])), record=False)
     np.testing.assert_allclose(np.asarray(m.max_position_error_m)[0], float(m0.max_position_error_m), rtol=1e-9)
+
+
+def test_segments_fly_the_same_steps_as_one_scan():
+    """The suite's segmented flights (helpers.fly) against loop.fly's single scan."""
+    s = paper_setup(duration=2.0)
+    sample = s.sample(offsets_at_max(s.cfg, 1, seed=2)[0])
+    m_one, _ = jax.jit(loop.fly, static_argnames="record")(s.model, s.params, sample, s.ref_p, s.ref_v, record=False)
+    m_seg, _ = fly(s, sample, record=False)
+    for name in ("max_position_error_m", "tracking_performance_m", "loss_tracking", "max_rotor_thrust_N"):
+        np.testing.assert_allclose(float(getattr(m_seg, name)), float(getattr(m_one, name)), rtol=1e-12, err_msg=name)
 
 
 @pytest.mark.parametrize(
     "over",
     [
-        {"vehicles.count": 4},
-        {"vehicles.count": 5, "contacts.tool_length": 0.35},
-        {"object.shape": "box", "object.size": [0.24, 0.24, 0.30]},
-        {"object.shape": "sphere", "object.size": [0.14], "contacts.heights": 0.03},
+        pytest.param({"vehicles.count": 4}, id="n4"),
+        pytest.param({"vehicles.count": 5, "contacts.tool_length": 0.35}, id="n5", marks=pytest.mark.slow),
+        pytest.param({"object.shape": "box", "object.size": [0.24, 0.24, 0.30]}, id="box"),
+        pytest.param({"object.shape": "sphere", "object.size": [0.14], "contacts.heights": 0.03}, id="sphere",
+                     marks=pytest.mark.slow),
     ],
-    ids=["n4", "n5", "box", "sphere"],
 )
 def test_other_teams_and_shapes_fly_from_config_alone(over):
     cfg = validate(paper_cfg().model_dump(), over)
     s = build.setup(cfg, duration=8.0)
     off = offsets_at_max(cfg, 1, seed=1)[0]
-    m, log = FLY(s.model, s.params, s.sample(off), s.ref_p, s.ref_v)
+    m, log = fly(s, s.sample(off))
     assert not bool(m.diverged)
     assert float(m.max_position_error_m) < BOUND
     assert np.asarray(log.f_alloc).shape[1] == cfg.vehicles.count

@@ -29,20 +29,30 @@ def problem():
     return metrics, theta
 
 
-@pytest.mark.parametrize("metric", ["tracking_performance_m", "loss_tracking"])
-def test_grad_wrt_kp_kd_epsilon_matches_central_differences(problem, metric):
+METRICS = ("tracking_performance_m", "loss_tracking")
+
+
+def test_grad_wrt_kp_kd_epsilon_matches_central_differences(problem):
+    """Both tracking metrics at once: one reverse-mode program (jacrev), one forward program."""
     metrics, theta = problem
-    f = jax.jit(lambda th: getattr(metrics(th), metric))
-    value, grad = jax.jit(jax.value_and_grad(lambda th: getattr(metrics(th), metric)))(theta)
-    grad = np.asarray(grad)
-    assert np.all(np.isfinite(grad))
-    assert float(value) > 0
-    fd = np.zeros_like(grad)
+
+    def values(th):
+        m = metrics(th)
+        return jnp.stack([getattr(m, k) for k in METRICS])
+
+    f = jax.jit(values)
+    value = np.asarray(f(theta))
+    jac = np.asarray(jax.jit(jax.jacrev(values))(theta))  # (2, 13)
+    assert np.all(np.isfinite(jac))
+    assert np.all(value > 0)
+    fd = np.zeros_like(jac)
     for i in range(theta.shape[0]):
         h = 1e-5 * max(1.0, abs(float(theta[i])))
         e = jnp.zeros_like(theta).at[i].set(h)
-        fd[i] = (float(f(theta + e)) - float(f(theta - e))) / (2 * h)
-    scale = np.abs(fd) + 1e-3 * np.abs(fd).max()  # relative, guarded for near-zero entries
-    rel = np.abs(grad - fd) / scale
-    assert rel.max() < REL, dict(grad=grad, fd=fd, rel=rel)
-    assert abs(fd[12]) > 0  # epsilon really acts on the flight (with offsets the null space moves)
+        fd[:, i] = (np.asarray(f(theta + e)) - np.asarray(f(theta - e))) / (2 * h)
+    for j, name in enumerate(METRICS):
+        grad, d = jac[j], fd[j]
+        scale = np.abs(d) + 1e-3 * np.abs(d).max()  # relative, guarded for near-zero entries
+        rel = np.abs(grad - d) / scale
+        assert rel.max() < REL, dict(metric=name, grad=grad, fd=d, rel=rel)
+        assert abs(d[12]) > 0  # epsilon really acts on the flight (with offsets the null space moves)

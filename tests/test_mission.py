@@ -83,6 +83,7 @@ def test_feedback_on_off_in_one_batch_identical_when_all_weights_zero(world):
     assert float(met.flight.tracking_performance_m[2]) != float(met.flight.tracking_performance_m[0])
 
 
+@pytest.mark.slow
 def test_gradient_of_smooth_mission_loss_wrt_feedback_gain_and_kp_is_finite(world):
     cfg, s = world
     mp = ms.mission_params(cfg, time_limit=2.0)

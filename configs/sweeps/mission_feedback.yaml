@@ -1,4 +1,4 @@
-# The with/without-feedback study (issue 4) as a sweep on the batch engine: the
+# The with/without-feedback study as a sweep on the batch engine: the
 # teleoperated mission of Sec. IV, one surrogate operator per draw from the
 # scenario's population, the same subjects and contact offsets with every
 # feedback term on and off (common random numbers). `cooptele study` prints

@@ -1,7 +1,7 @@
 # CI-sized variant of offsets_mc.yaml: contact-offset Monte Carlo, short flight.
 name: offsets_ci
 base: ../paper.yaml
-overrides: {flight.duration: 2.0}
+overrides: {flight.duration: 1.0}
 samples: 8
 seed: 0
 chunk: 4

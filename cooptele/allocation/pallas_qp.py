@@ -19,18 +19,11 @@ padded to whole tiles with copies of the last lane, which start done.
 Backend: Triton through ``jax.experimental.pallas`` on a GPU; on a CPU the same
 kernel runs in Pallas' interpreter (correct, slow: for tests only).
 Forward only: gradients come from the implicit differentiation of socp, which
-uses the solution and not the iterations. Measured on one H100 (float32, batch
-65536, 111 rows; docs/performance.md, "The fused QP kernel"): the main phase
-(3 unknowns) at 12-14.5 M solves/s, 2.0-2.4x the XLA path; the elastic phase
-(9 unknowns) slower than XLA and about 110 s to compile, so socp runs it only
-with ``SolverSettings.kernel_elastic``. Since then the elastic phase of a program
-with ``ConeDims.blocks`` (the allocation: each row reads one vehicle) passes its
-rows blocked: 3 stored coefficients per row and the 9 x 9 basis T (``basis``,
-``runs`` of :func:`run`), a third of the per-lane data of the dense 9-column rows.
-Session 36 (one H100, float32, batch 65536, dense rows, ConeDims without blocks):
-main phase on tiles of 8 lanes x 2 warps at 16.0-16.6 M/s, and with the elastic phase
-in the kernel on tiles of one lane and one warp, complete solves at 13.5 M/s
-(the XLA path: 4.7).
+uses the solution and not the iterations. The elastic phase of a program with
+``ConeDims.blocks`` (the allocation: each row reads one vehicle) passes its rows
+blocked: 3 stored coefficients per row and the 9 x 9 basis T (``basis``, ``runs`` of
+:func:`run`), a third of the per-lane data of the dense 9-column rows. Speed on one
+H100 against the XLA path: docs/performance.md, "Force allocation solvers".
 """
 
 from __future__ import annotations
@@ -59,7 +52,7 @@ def _next_pow2(n):
     return 1 << max(0, int(n - 1).bit_length())
 
 
-def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert_tol, stop_stalled, blocks,
+def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert_tol, blocks,
             p_ref, q_ref, c0_ref, g_ref, t_ref, h_ref, a_ref, s_ref, z_ref, done_ref, steps_ref, cert_ref,
             ao_ref, so_ref, zo_ref, doneo_ref, stepso_ref, certo_ref, rx_ref, rz_ref, gap_ref):
     dt = h_ref.dtype
@@ -205,10 +198,9 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
         ok = (low > 0) & finite(msum(s2 + z2) + functools.reduce(jnp.add, a2))
         keep = done | ~ok
         loose = ~ok & converged(a, st, loose=True)
-        if stop_stalled:  # socp._stop_if_stalled: a rejected step recurs unchanged
-            stalled = ~done & ~ok & ~loose
-            cert = cert | stalled
-            loose = loose | stalled
+        stalled = ~done & ~ok & ~loose  # socp._stop_if_stalled: a rejected step recurs unchanged
+        cert = cert | stalled
+        loose = loose | stalled
         done = done | loose
         a = [jnp.where(keep, a[i], a2[i]) for i in range(k)]
         s = jnp.where(keep[None, :], s, s2)
@@ -236,13 +228,13 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
 
 
 def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual_tol, step_fraction, refine,
-        cert_tol, stop_stalled=True, lanes=16, warps=4, interpret=None, basis=None, runs=None):
+        cert_tol, lanes=16, warps=4, interpret=None, basis=None, runs=None):
     """The iterations of ``socp._run_lin`` on lane-last data, one kernel call.
 
     Args (L lanes, k unknowns, M rows): P (k, k, L), q (k, L), c0 (L,), G (k, M, L)
     (column-major), h (M, L), iterate a (k, L), s, z (M, L) with s, z > 0,
-    done (L,) bool, steps (L,) int32, cert (L,) bool (see socp._certified;
-    stop_stalled: socp._stop_if_stalled).
+    done (L,) bool, steps (L,) int32, cert (L,) bool (see socp._certified; a lane
+    whose step is rejected stops, as socp._stop_if_stalled).
     Blocked G (lanes._BlockedG, the elastic phase with ConeDims.blocks): G is then
     (kb, M, L), the nonzero x-space columns of each row, basis (n, k, L) the basis T
     (constraint matrix G_x T) and runs ((start, stop), ...) the rows of block b,
@@ -289,7 +281,7 @@ def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual
                  sd((Lp,), jnp.int32), sd((Lp,), dt), sd((Lp,), dt), sd((Lp,), dt)]
     kern = functools.partial(_kernel, k, M, Mp, int(n_iter), float(degree), float(tol),
                              None if dual_tol is None else float(dual_tol), float(step_fraction), bool(refine),
-                             float(cert_tol), bool(stop_stalled), None if basis is None else (kg, tuple((int(a), int(e)) for a, e in runs)))
+                             float(cert_tol), None if basis is None else (kg, tuple((int(a), int(e)) for a, e in runs)))
     extra = {} if interpret else dict(compiler_params=pltr.CompilerParams(num_warps=warps, num_stages=1))
     out = pl.pallas_call(kern, grid=(Lp // T,), in_specs=in_specs, out_specs=out_specs, out_shape=out_shape,
                          interpret=interpret, **extra)(*args)

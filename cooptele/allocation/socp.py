@@ -33,7 +33,7 @@ Algorithm (CVXOPT ``coneqp`` / ECOS style):
   phase, and again for the elastic phase, each buffer stopping once all its
   lanes are done. Converged lanes cost nothing more; the per-lane arithmetic is
   unchanged. A lane whose step is rejected there without convergence stops at
-  once (``stop_stalled``): it would recompute the same rejected step to the end.
+  once: it would recompute the same rejected step to the end.
 - **One fused kernel for QPs on a GPU** (``SolverSettings.kernel="pallas"``): with
   linear cones only, the main-phase iterations (and with ``kernel_elastic`` the
   elastic ones) run as one Pallas kernel per tile of lanes
@@ -153,147 +153,77 @@ class ConeProgram:
 
 @pytree_dataclass
 class SolverSettings:
-    """Static solver settings (hashable; pass by keyword).
+    """Static solver settings (hashable; pass by keyword). ``F64`` and ``F32`` are the
+    defaults per precision; measurements behind them are in docs/performance.md.
 
     Attributes:
       iterations: interior-point iterations of the main phase (fixed, lax.scan).
-      tol: absolute tolerance on dual residual, primal residual and mu.
+      tol: relative tolerance on dual residual, primal residual and gap (see ``_converged``).
       elastic: run the elastic phase on lanes the main phase left unconverged.
       elastic_iterations: iterations of that phase.
       elastic_penalty: rho of rho/2 |A x - b|^2.
       infeasible_tol: |A x - b|_2 above which an elastic solution is INFEASIBLE.
-      kappa: complementarity relaxation s o z = kappa e of the gradient.
+      kappa: complementarity relaxation s o z = kappa e of the gradient (smaller: closer
+        to the exact, piecewise-smooth sensitivity; larger: smoother).
       relax_iterations: Newton steps from the solution to the relaxed point.
-      warm_margin: a warm start shifts s = h - G x0 to at least this far inside
-        the cone and sets z = warm_margin * s^{-1}.
-      cold_start: the main phase's start without x0. "particular": the warm start
-        from x0 = x_p, the least-norm point of A x = b (for the allocation, the
-        closed-form pseudo-inverse force), which needs no solve; "lstsq": CVXOPT's
-        start (least squares with W = I, s and z shifted into K). On the 8192
-        benchmark problems (float64, tol 1e-5) "particular" converges in 3.4
-        iterations on average against 6.2, with the same statuses
-        (docs/performance.md, session 8). The elastic phase keeps CVXOPT's start
-        (the particular point, or the main phase's last iterate, took more
-        iterations there).
-      dual_tol: if set, the dual residual is tested at max(tol, dual_tol): near an
-        SOC boundary the NT-scaled normal equations limit it to ~1e-9 (f64) while
-        x and the gap keep converging.
-      refine: one step of iterative refinement of each Newton solve in the main
-        phase (always on in the elastic phase); keeps the dual residual falling
-        when H = P + G^T W^-2 G becomes ill-conditioned near the solution.
-      refine_predictor: refine the affine (predictor) solve too, not only the
-        corrector's, whose direction is the step taken (XLA path; the fused QP
-        paths refine both). Off in ``F64``: on the 8192 benchmark problems the
-        same statuses and x within 2e-8, 7-12 % faster complete solves on the CPU;
-        with no refinement at all in the elastic phase it would be twice as fast
-        there but stalls on rare lanes. On in ``F32``, where the unrefined
-        predictor changed 0.05-0.8 % of the statuses (docs/performance.md, session 8).
-      stop_stalled: a lane whose step is rejected (rounding onto the cone boundary,
-        or overflow) and that is not converged stops at once (unconverged) in a
-        while loop (straggler and elastic buffers, the kernel's tiles), instead of
-        recomputing the same rejected step until the loop ends and holding its
-        buffer or tile open. Changes no output (test_stalled_lanes_stop_without_changing_results);
-        on by default (off: session 9's behaviour, for benchmarks).
-      backtrack: with second-order cones (the XLA path), a step that is rejected because
-        it rounds onto a cone's boundary (or overflows) is retried at these fractions of
-        its length along the same direction (no new solve); the first strictly inside K
-        is taken, and only when all fail is the step rejected (and the lane stalled). In
-        float32, without it, a lane whose step rounds onto a joint or thrust cone stalled
-        there with the gap at 1e-3 .. 1e-2 and ended MAX_ITER (or INFEASIBLE) from the
-        elastic phase although its problem is feasible. On the 8192 benchmark SOCPs
-        (float32) such lanes 73 -> 20, false INFEASIBLE 15 -> 8, no false convergence,
-        max cone violation of the converged lanes 3.5e-4 -> 6.5e-5; in float64 no lane
-        changes (experiments/backtrack_soc.py, docs/results/issue3/session11/). () turns it
-        off (session 10's behaviour). QPs (linear cones only) never take it (the fused QP
-        kernel would need the same change to stay equal to the XLA path).
+      warm_margin: a warm start shifts s = h - G x0 to at least this far inside the cone
+        and sets z = warm_margin * s^{-1}.
+      cold_start: the main phase's start without x0: "particular", the warm start from
+        x_p, the least-norm point of A x = b (for the allocation the closed-form
+        pseudo-inverse force, no solve needed); "lstsq", CVXOPT's start (least squares
+        with W = I, s and z shifted into K). The elastic phase always starts CVXOPT's way.
+      dual_tol: if set, the dual residual is tested at max(tol, dual_tol): near an SOC
+        boundary the NT-scaled normal equations limit it to ~1e-9 (float64) while x and
+        the gap keep converging.
+      refine: one step of iterative refinement of each Newton solve of the main phase
+        (always on in the elastic phase): keeps the dual residual falling when
+        H = P + G^T W^-2 G becomes ill-conditioned near the solution.
+      refine_predictor: refine the affine (predictor) solve too, not only the corrector's
+        (XLA path; the fused QP paths refine both). Needed in float32 (``F32``).
+      backtrack: with second-order cones (XLA path), a step rejected because it rounds
+        onto a cone's boundary (or overflows) is retried at these fractions of its length
+        along the same direction (no new solve); the first strictly inside K is taken.
+        Without it such a float32 lane stalls with the gap at 1e-3 .. 1e-2. QPs never
+        take it.
       compact_after: with L >= 8 lanes, the main phase runs this many iterations on
-        every lane; the lanes still unconverged then (stragglers) are gathered into
+        every lane; the lanes still unconverged (stragglers) are then gathered into
         buffers of ceil(compact_fraction * L) lanes that finish the remaining
-        iterations, and the elastic phase runs on such buffers too, each buffer
-        stopping as soon as all its lanes converged. Per lane the arithmetic is
-        that of the plain fixed-count loop; only the work on converged lanes is
-        saved. compact_fraction = 0 turns it off. None (the default) picks by
-        the backend the solve is traced for (:func:`compaction_start`): 5 on the
-        CPU, where a buffer's iteration costs in proportion to its lanes, 3 on a
-        GPU, where a buffer's iteration is bound by its kernel launches, not its
-        lanes (with the start at x_p 88 % of the benchmark's lanes are done after 3).
-        On one H200 (float32, batch 65536, polyhedral, XLA path; medians of four
-        calls) 3 gave 9.5-10.6 M solves/s in the main phase against 8.1-8.4 at 5,
-        complete 5.8-6.3 against 5.4-5.6; 4 lay between them, 7 below 5, and 2 and 1
-        fill many buffers (3.1-3.9 M/s) (docs/performance.md, session 15). On the
-        CPU (float64, batch 8192, chunks of 8) 3 was no better than 5.
+        iterations, and the elastic phase runs on such buffers too, each stopping as
+        soon as all its lanes are done. Per lane the arithmetic is that of the plain
+        loop; only the work on converged lanes is saved. None picks by backend
+        (:func:`compaction_start`): 5 on the CPU, where a buffer's iteration costs in
+        proportion to its lanes, 3 on a GPU, where it is bound by kernel launches.
+      compact_fraction: buffer size as a fraction of the lanes; 0 turns compaction off.
       fused_linear: with linear cones only (a QP), iterate with the stacked row
-        reductions of ``_run_lin`` (same method and tests, 6 reductions per
-        iteration instead of about 25, 83 XLA kernels instead of 143). Off by
-        default: on the CPU it is slower (XLA:CPU materialises the stack; 8-lane
-        chunks, main phase 10.9 k vs 17.8 k solves/s at batch 8192); meant for
-        the GPU, where each kernel is a launch (not yet measured there).
-      certificate_tol: a lane of the main phase stops as soon as its multipliers
-        certify that the cone constraints cannot be met with A x = b (Farkas: z in
-        K, h^T z < 0, |G^T z|_inf <= certificate_tol (-h^T z), in the reduced
-        problem); it then goes to the elastic phase like any unconverged lane. A
-        false certificate would cost a feasible lane its convergence (the elastic
-        solution, status MAX_ITER), never give it a wrong INFEASIBLE. On the 8192
-        benchmark problems (float64 and float32, polyhedral and SOCP) the ratio
-        never falls below 0.118 on a lane that converges, at any of its first 14
-        iterations; 1e-3 (the default, 100x below that) stops the INFEASIBLE lanes
-        after a median of 8 (polyhedral) / 7 (SOCP) iterations instead of 10 / 12
-        at session 8's 1e-6 (float64), with the same statuses and solutions
-        (experiments/certificate_margin.py, docs/results/issue3/session9/certificate_margin_*.json).
-      elastic_dual_tol: ``dual_tol`` of the elastic phase (None: the main phase's). 1e-2 in
-        ``F32``: there the penalty on an infeasible wrench makes the multipliers large
-        (z ~ rho |A x - b|), and once the gap is small the float32 Newton solve no longer
-        lowers the relative dual residual, which hovers at 1e-4 .. 1e-2 while x is fixed
-        to 6-7 digits, then grows as the gap shrinks on, until the step is rejected or the
-        cap: the lane held its buffer open for nothing and could end on a degraded iterate.
-        On the 65536 benchmark problems (float32, polyhedral) the elastic lanes' merit
-        against a float64 reference is the same or better (worst lane 793x off -> 3e-4),
-        one status changes (MAX_ITER -> INFEASIBLE, that lane), and one buffer of all
-        elastic lanes runs 13 iterations instead of 40 (SOCP: unchanged, 15)
-        (experiments/elastic_dual_floor.py, docs/results/issue3/session11/).
-      elastic_certificate_tol: the same test in the elastic phase, whose problem
-        is infeasible only if the cones alone are; kept tight there (1e-6 / 1e-4 in
-        ``F32``): at 1e-3 it stopped elastic lanes whose cones can be met.
-      kernel: "pallas" runs the iterations of a program with linear cones only (a
-        QP: the polyhedral allocation, its elastic phase) as one fused Pallas kernel
-        per tile of ``kernel_lanes`` lanes (:mod:`cooptele.allocation.pallas_qp`;
-        Triton on a GPU, Pallas' interpreter elsewhere, which is for tests only);
-        each lane iterates until it is done, so no straggler buffers run in the
-        main phase (unless ``kernel_buffers``). Programs with second-order cones
-        always use "xla". On one H100 (float32, batch 65536, session 6) the main
-        phase ran 2.0-2.4x the XLA path's rate (12-14.5 M solves/s); on one H200 it
-        ran 6.6-7.7 M/s under today's defaults and session 7's alike (sessions 14,
-        15), slower than the XLA path's main phase with compact_after 3 there
-        (9.5-10.6), hence not the default (docs/performance.md). The likely cause
-        (session 36, one H100, one process): declared ``ConeDims.blocks``, with
-        which the kernel's main phase ran 6.2 M/s against 16.6 without (the XLA
-        path 8.7 / 10.0).
-      kernel_lanes, kernel_warps: lanes per kernel tile (a power of two) and Triton
-        warps per tile (16 x 4 and 8 x 2 measured alike in the main phase; 8 x 2
-        better for the complete solve).
-      kernel_elastic: with kernel="pallas", run the elastic phase (9 unknowns) in
-        the kernel too. On one H100 (session 36, float32, batch 65536, dense rows)
-        on tiles of one lane and one warp (``kernel_elastic_lanes=1``,
-        ``kernel_elastic_warps=1``) it takes 0.8 ms against 7.0 for the XLA elastic
-        phase: complete solves at 13.5 M/s, the fastest configuration measured (on
-        tiles of 8 lanes, session 6, it was slower than the XLA path). Off by
-        default: it compiles in about 100 s per batch shape, and with blocked rows
-        (``ConeDims.blocks``) it did not compile within 480 s on one H200 (session
-        14, tiles of 8), so use it on dims without blocks.
+        reductions of ``_run_lin`` (6 reductions per iteration instead of about 25).
+      certificate_tol: a main-phase lane stops as soon as its multipliers certify that
+        the cones cannot be met with A x = b (Farkas: z in K, h^T z < 0,
+        |G^T z|_inf <= certificate_tol (-h^T z), reduced problem); it then goes to the
+        elastic phase. A false certificate costs a feasible lane its convergence (an
+        elastic MAX_ITER result), never a wrong INFEASIBLE; on converging lanes the
+        ratio stays two orders of magnitude above the default.
+      elastic_certificate_tol: the same test in the elastic phase (whose problem is
+        infeasible only if the cones alone are): kept tight.
+      elastic_dual_tol: ``dual_tol`` of the elastic phase (None: the main phase's). In
+        float32 the penalty makes the multipliers large (z ~ rho |A x - b|) and the
+        Newton solve no longer lowers the relative dual residual once the gap is small;
+        1e-2 in ``F32`` stops the lane there instead of iterating on a degrading iterate.
+      kernel: "pallas" runs the iterations of a program with linear cones only (a QP:
+        the polyhedral allocation, its elastic phase) as one fused Pallas kernel per tile
+        of ``kernel_lanes`` lanes (:mod:`cooptele.allocation.pallas_qp`; Triton on a
+        GPU, Pallas' interpreter elsewhere, for tests only); each lane iterates until it
+        is done. Programs with second-order cones always use "xla".
+      kernel_lanes, kernel_warps: lanes per kernel tile (a power of two) and Triton warps
+        per tile.
+      kernel_elastic: with kernel="pallas", the elastic phase in the kernel too (fastest
+        on dims without blocks, on tiles of one lane: ``kernel_elastic_lanes=1,
+        kernel_elastic_warps=1``; it compiles in about 100 s per batch shape, and the
+        blocked elastic kernel, with ``ConeDims.blocks``, does not compile in minutes).
       kernel_elastic_lanes, kernel_elastic_warps: the elastic kernel's tile (None: as
-        kernel_lanes, kernel_warps). Its dense rows are 9 x 128 coefficients per lane:
-        a tile of 8 lanes on 2 warps holds 16 elements of each (rows, lanes) array per
-        thread (G alone 144), one lane on 4 warps one. Only the elastic lanes (3.5 % of
-        the benchmark's) have work, so few tiles run; one lane on one warp measured best
-        (session 36, above).
-      kernel_buffers: with kernel="pallas" and straggler buffers (compact_after <
-        iterations, at least 8 lanes), the main phase's first ``compact_after``
-        iterations run on the XLA path over every lane, and the kernel finishes only
-        the stragglers, in the buffers (off: the kernel runs every iteration of every
-        lane, with no buffers). On a GPU the XLA path's buffers of few lanes are bound
-        by kernel launches per iteration, the kernel's tiles by their slowest lane:
-        this gives the whole batch to the first and the long tail to the second.
-        Same per-lane arithmetic either way.
+        kernel_lanes, kernel_warps).
+      kernel_buffers: with kernel="pallas" and straggler buffers, the first
+        ``compact_after`` iterations of every lane run on the XLA path and the kernel
+        finishes only the stragglers, in the buffers.
     """
 
     iterations: int = static_field(default=20)
@@ -323,7 +253,6 @@ class SolverSettings:
     kernel_buffers: bool = static_field(default=False)
     cold_start: str = static_field(default="particular")
     refine_predictor: bool = static_field(default=False)
-    stop_stalled: bool = static_field(default=True)
     backtrack: tuple[float, ...] = static_field(default=(0.5, 0.1))
 
     def __post_init__(self):
@@ -447,15 +376,13 @@ def _stop_if_certified(it, cert):
     return it.replace(done=it.done | new, cert=it.cert | new)
 
 
-def _stop_if_stalled(it, stalled, settings):
+def _stop_if_stalled(it, stalled):
     """Stop (freeze, unconverged) a lane whose step was rejected and that is not converged:
     its iterate is unchanged, so every later iteration of the same loop would compute and
     reject the same step. Stopping it changes no output; only its buffer (a while_loop) or
     kernel tile can exit sooner. Not in the fixed-count scans before compaction: there
     the lane goes on in a straggler buffer, a differently compiled loop whose round-off
     can accept the step."""
-    if not settings.stop_stalled:
-        return it
     return it.replace(done=it.done | stalled, cert=it.cert | stalled)
 
 
@@ -614,7 +541,7 @@ def _run_lin(core, it, degree, settings, n_iter, refine, early_exit):
         loose = ~ok & conv(it.a, st, loose=True)
         new = _Iterate(a=pick(a, it.a), s=pick(s, it.s), z=pick(z, it.z), done=it.done | loose, cert=it.cert,
                        steps=jnp.where(keep, it.steps, it.steps + 1))
-        return _stop_if_stalled(new, ~it.done & ~ok & ~loose, settings) if early_exit else new
+        return _stop_if_stalled(new, ~it.done & ~ok & ~loose) if early_exit else new
 
     if early_exit:
         _, it = lax.while_loop(lambda c: (c[0] < n_iter) & ~jnp.all(c[1].done), lambda c: (c[0] + 1, body(c[1])), (0, it))
@@ -663,7 +590,7 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
         out = pallas_qp.run(
             core.P, core.q, core.c0, G, core.h, it.a, it.s, it.z, it.done, it.steps, it.cert, degree=degree,
             n_iter=n_iter, tol=settings.tol, dual_tol=settings.dual_tol, step_fraction=settings.step_fraction,
-            refine=refine, cert_tol=settings.certificate_tol, stop_stalled=settings.stop_stalled, lanes=settings.kernel_lanes, warps=settings.kernel_warps,
+            refine=refine, cert_tol=settings.certificate_tol, lanes=settings.kernel_lanes, warps=settings.kernel_warps,
             **blk)
         a, s, z, done, steps, cert, rx, rz, gap = out
         # The kernel returns max |r_x|, max |r_z| per lane; as (1, L) rows they read as the residuals.
@@ -688,7 +615,7 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
             loose = ~ok & _converged(core, it, rx, rz, gap, terms, settings.tol, loose=True, dual_tol=settings.dual_tol)
             new = new.replace(done=new.done | loose)
             if early_exit:
-                new = _stop_if_stalled(new, ~it.done & ~ok & ~loose, settings)
+                new = _stop_if_stalled(new, ~it.done & ~ok & ~loose)
         return new
 
     if early_exit and kappa is None:
@@ -932,7 +859,7 @@ def _phase2(prog, elim, sol1, dims, settings, active=None):
 
     dims: internal ConeDims; with blocks and linear cones only, the blocked elastic core
     (with second-order cones the rows of a vehicle form many short runs, and on the
-    CPU the dense core measured faster: docs/performance.md, session 7). active: lanes
+    CPU the dense core measured faster). active: lanes
     to solve (the others start done); with it the loop exits early."""
     lay, degree = _layout_internal(dims), dims.degree
     run_st = elastic_run_settings(settings)

@@ -198,7 +198,7 @@ class ScenarioConfig(_Strict):
     initial: InitialConfig = InitialConfig()
     reference: ReferenceConfig = ReferenceConfig()
     flight: FlightConfig = FlightConfig()
-    # The teleoperated mission (issue 4): haptic device, feedback, obstacles, operators.
+    # The teleoperated mission: haptic device, feedback, obstacles, operators.
     master: MasterConfig = MasterConfig()
     feedback: FeedbackConfig = FeedbackConfig()
     environment: EnvironmentConfig = EnvironmentConfig()

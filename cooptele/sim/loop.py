@@ -144,15 +144,22 @@ def control_period(model, params: FlightParams, grasp: Grasp, carry: Carry, k, r
     d0 = carry.data
     s = observe(d0.qpos, d0.qvel, grasp.neutral)
     thrust, f_w, f_e, info, n_sat, veh_att, prob = control(params, s, ref, carry.f_prev)
-    d1 = mjx.step(model, d0.replace(ctrl=thrust.reshape(-1).astype(d0.ctrl.dtype)))
+    # All control_every physics steps in one loop (one trace of mjx.step); the qacc of the
+    # first sub-step is kept for the applied contact force.
+    def sub(j, dq):
+        d, qacc0 = dq
+        d = mjx.step(model, d)
+        return d, jnp.where(j == 0, d.qacc, qacc0)
+
+    d_end, qacc1 = jax.lax.fori_loop(
+        0, params.control_every, sub, (d0.replace(ctrl=thrust.reshape(-1).astype(d0.ctrl.dtype)), d0.qacc))
     # Margins on what was applied: the produced thrust and the contact force from the
     # object acceleration MuJoCo computed at this state (qacc of the first sub-step).
     f_applied_w = jnp.sum(thrust, -1)[:, None] * s.R_v[:, :, 2]
     f_applied_b = f_applied_w @ s.R
-    d_contact = f_applied_b - vehicle_load(params.vehicle.mass, s, object_accel(d1.qacc), grasp.r)
+    d_contact = f_applied_b - vehicle_load(params.vehicle.mass, s, object_accel(qacc1), grasp.r)
     chi = constraints.margins(f_applied_b, d_contact, grasp, params.vehicle, params.limits)
 
-    d_end = jax.lax.fori_loop(0, params.control_every - 1, lambda _, d: mjx.step(model, d), d1)
 
     e_p, e_r, _ = pose.pose_errors(s, ref)
     pos_err = so3.safe_norm(e_p, 1e-9)  # finite gradient at zero error

@@ -449,22 +449,27 @@ def _period(model, params: FlightParams, mp: MissionParams, subject, grasp: Gras
     thrust, f_w, f_e, info, n_sat, veh_att, prob = loop.control(params, s, ref, carry.f_prev)
     d_ctrl = d0.replace(ctrl=thrust.reshape(-1).astype(d0.ctrl.dtype))
 
-    # First tick: its physics step gives the qacc used for the applied contact force.
+    # All ce ticks in one loop (one trace of the tick); the first tick's physics step gives the
+    # qacc used for the applied contact force, and its master side is the period's HapticLog.
     tick0 = k * ce
-    d1, dev1, op1, mis1, act1, hlog = _tick(params, mp, subject, grasp, rigid, carry, d_ctrl, tick0, model)
-    f_applied_w = jnp.sum(thrust, -1)[:, None] * s.R_v[:, :, 2]
-    f_applied_b = f_applied_w @ s.R
-    acc_obj = object_accel(d1.qacc)  # qacc MuJoCo computed at this state (frozen: stale, unused)
-    d_contact = f_applied_b - loop.vehicle_load(params.vehicle.mass, s, acc_obj, grasp.r)
-    chi = constraints.margins(f_applied_b, d_contact, grasp, params.vehicle, params.limits)
 
     def body(j, st):
-        d, dev_s, op_s, mis_s, act = st
+        d, dev_s, op_s, mis_s, act, qacc0, hlog0 = st
         c = carry.replace(dev=dev_s, op=op_s, mis=mis_s, active=act)
-        d, dev_s, op_s, mis_s, act, _ = _tick(params, mp, subject, grasp, rigid, c, d, tick0 + j, model)
-        return d, dev_s, op_s, mis_s, act
+        d, dev_s, op_s, mis_s, act, hlog = _tick(params, mp, subject, grasp, rigid, c, d, tick0 + j, model)
+        first = j == 0
+        hlog0 = jax.tree.map(lambda a, b: jnp.where(first, a, b), hlog, hlog0)
+        return d, dev_s, op_s, mis_s, act, jnp.where(first, d.qacc, qacc0), hlog0
 
-    d_end, dev_end, op_end, mis_end, act_end = jax.lax.fori_loop(1, ce, body, (d1, dev1, op1, mis1, act1))
+    hlog_shape = jax.eval_shape(lambda: _tick(params, mp, subject, grasp, rigid, carry, d_ctrl, tick0, model)[5])
+    hlog_init = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), hlog_shape)
+    d_end, dev_end, op_end, mis_end, act_end, qacc1, hlog = jax.lax.fori_loop(
+        0, ce, body, (d_ctrl, carry.dev, carry.op, carry.mis, carry.active, d0.qacc, hlog_init))
+    f_applied_w = jnp.sum(thrust, -1)[:, None] * s.R_v[:, :, 2]
+    f_applied_b = f_applied_w @ s.R
+    acc_obj = object_accel(qacc1)  # qacc MuJoCo computed at this state (frozen: stale, unused)
+    d_contact = f_applied_b - loop.vehicle_load(params.vehicle.mass, s, acc_obj, grasp.r)
+    chi = constraints.margins(f_applied_b, d_contact, grasp, params.vehicle, params.limits)
 
     e_p, _, _ = pose.pose_errors(s, ref)
     pos_err = so3.safe_norm(e_p, 1e-9)

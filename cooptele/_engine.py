@@ -1,0 +1,65 @@
+"""Import MJX once, without the notice it prints on stdout when Warp is not installed.
+
+``mujoco.mjx`` tries ``import warp`` (an optional GPU back end that cooptele does not
+use: it has no automatic differentiation) and prints ``Failed to import warp: No module
+named 'warp'`` (and the same for ``mujoco_warp``) to stdout when it is absent. Those two
+lines are dropped; anything else the import prints goes on to stderr, so a real failure
+still shows.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+
+_EXPECTED = ("Failed to import warp: No module named 'warp'",
+             "Failed to import mujoco_warp: No module named 'warp'")
+
+
+def import_mjx():
+    """``mujoco.mjx``, imported with the absent-Warp notice filtered out."""
+    if "mujoco.mjx" in sys.modules:
+        return sys.modules["mujoco.mjx"]
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        from mujoco import mjx
+    for line in buf.getvalue().splitlines():
+        if line.strip() and line.strip() not in _EXPECTED:
+            print(line, file=sys.stderr)
+    return mjx
+
+
+mjx = import_mjx()
+
+
+def enable_compilation_cache() -> str | None:
+    """Turn on JAX's persistent compilation cache in a user cache folder; returns the folder.
+
+    ``COOPTELE_CACHE_DIR`` names the folder (default ``$XDG_CACHE_HOME/cooptele/jax``, i.e.
+    ``~/.cache/cooptele/jax``); ``COOPTELE_CACHE_DIR=off`` turns the cache off. A folder the
+    user set for JAX itself (``JAX_COMPILATION_CACHE_DIR`` or ``jax.config``) is left alone.
+    Compiled programs are reused across processes: a second ``cooptele`` command on the same
+    shapes skips XLA's compile.
+    """
+    import os
+
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:
+        return jax.config.jax_compilation_cache_dir
+    folder = os.environ.get("COOPTELE_CACHE_DIR")
+    if folder is not None and folder.strip().lower() in ("off", "0", "none", ""):
+        return None
+    if folder is None:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        folder = os.path.join(base, "cooptele", "jax")
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return None  # an unwritable cache folder must not stop a flight
+    jax.config.update("jax_compilation_cache_dir", folder)
+    return folder
+
+
+cache_dir = enable_compilation_cache()

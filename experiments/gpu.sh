@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# The GPU benchmarks, one target per call of the device tool (results as JSON under $OUT):
+#
+#   bash experiments/gpu.sh allocation    # allocation solvers, float32/float64, batches up to 65536, with qpax
+#   bash experiments/gpu.sh closed-loop   # the scripted closed loop, batches 1 to 65536, with MuJoCo C + NumPy
+#   bash experiments/gpu.sh mission       # the 30 s teleoperated mission at 10,000 samples, with MuJoCo C + NumPy
+#
+# Several targets in one call: bash experiments/gpu.sh allocation mission
+#
+# The GPU image has jax with CUDA but no mujoco: fetch the wheels it lacks once on the
+# development machine into .whl/ (scripts/gpu-wheels.sh .whl qpax==0.1.4) and carry .whl.
+set -u
+if [ "$#" -gt 1 ]; then
+  for t in "$@"; do bash "$0" "$t"; done
+  exit 0
+fi
+target=${1:?usage: gpu.sh allocation|closed-loop|mission}
+OUT=${OUT:-/tmp/out}
+mkdir -p "$OUT"
+{ [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \
+    --target /tmp/site .whl/*.whl; } && export PYTHONPATH=/tmp/site:$PWD || exit 1
+export PYTHONUNBUFFERED=1 JAX_PLATFORMS=cuda XLA_PYTHON_CLIENT_PREALLOCATE=false
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu_$target.txt"
+python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$OUT/gpu_$target.txt"
+run() { local t=$1; shift; echo "== $*"; timeout "$t" "$@" 2>&1 | tail -60; echo "rc=${PIPESTATUS[0]}"; }
+case "$target" in
+  allocation)
+    run 240 python3 -m experiments.bench_allocation --precision f32 --batches 8192 65536 --repeats 3 --interleave \
+        --skip clarabel jaxopt_osqp --kernel pallas --out "$OUT/bench_allocation_gpu_f32.json"
+    run 240 python3 -m experiments.bench_allocation --precision f64 --batches 1 1024 8192 65536 --skip clarabel \
+        --out "$OUT/bench_allocation_gpu_f64.json" ;;
+  closed-loop)
+    run 300 python3 -m experiments.bench_closed_loop --mode flight --precision float32 --batches 1 1024 8192 65536 \
+        --duration 2 --repeats 2 --baseline-samples 32 --out "$OUT/bench_closed_loop_gpu_flight.json" ;;
+  mission)
+    run 420 python3 -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml --precision float32 \
+        --batches 10000 --duration 30 --repeats 1 --baseline-samples 32 --out "$OUT/bench_closed_loop_gpu_mission.json" ;;
+  *) echo "unknown target $target (allocation, closed-loop, mission)"; exit 2 ;;
+esac
