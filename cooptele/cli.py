@@ -111,9 +111,9 @@ def fly(
         table.add_row(key, f"{met[key]:.4g}" if isinstance(met[key], float) else str(met[key]))
     for name, v in met["violation_fraction"].items():
         table.add_row(f"violated {name}", f"{v['value']:.3%}")
-    Console().print(table)
+    err.print(table)
     for p in written:
-        Console().print(f"wrote {p}", highlight=False)
+        err.print(f"wrote {p}", highlight=False)
     if met["diverged"]:
         raise typer.Exit(1)
 
@@ -169,7 +169,7 @@ def sweep(
         err.print(f"[red]config error[/red] {e}", highlight=False)
         raise typer.Exit(2) from None
     if res is None:
-        Console().print(f"process {process_id}: chunks written to {out}; process 0 merges")
+        err.print(f"process {process_id}: chunks written to {out}; process 0 merges")
         return
     import pandas as pd
 
@@ -184,9 +184,9 @@ def sweep(
         table.add_column(c, justify="right")
     for _, row in summ.iterrows():
         table.add_row(*[f"{row[c]:.4g}" if isinstance(row[c], float) else str(row[c]) for c in show])
-    Console().print(table)
+    err.print(table)
     extra = ", timeseries.parquet" if sw.spec.timeseries is not None else ""
-    Console().print(f"wrote {out}/results.parquet{extra}, summary.csv, summary.json, versions.json, memory.json",
+    err.print(f"wrote {out}/results.parquet{extra}, summary.csv, summary.json, versions.json, memory.json",
                     highlight=False)
 
 

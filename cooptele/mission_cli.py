@@ -246,9 +246,9 @@ def mission(
         table.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
     for k in ("tracking_performance_m", "max_position_error_m", "max_rotor_thrust_N"):
         table.add_row(k, f"{met['flight'][k]:.4g}")
-    Console().print(table)
+    err.print(table)
     for p in written:
-        Console().print(f"wrote {p}", highlight=False)
+        err.print(f"wrote {p}", highlight=False)
 
 
 def _study_chunk(out: Path, c0: int, chunk: int) -> Path:
@@ -415,9 +415,9 @@ def study(
     table.add_row("tracking m", "0.134 (0.038)", st(on, "tracking_performance_m", 3), "0.172 (0.038)",
                   st(off, "tracking_performance_m", 3))  # fmt: skip
     table.add_row("completed", "9/10", f"{on['completed']}/{on['subjects']}", "8/10", f"{off['completed']}/{off['subjects']}")
-    Console().print(table)
+    err.print(table)
     for p in written:
-        Console().print(f"wrote {p}", highlight=False)
+        err.print(f"wrote {p}", highlight=False)
 
 
 def register(app: typer.Typer) -> None:

@@ -764,7 +764,9 @@ _MODERATE = {"contacts.adhesion.k_m": 60.0, "vehicles.cone_half_angle_deg": 20.0
 
 @functools.cache
 def flight_problems():
-    from helpers import FLY, offsets_at_max, paper_cfg, paper_setup
+    from helpers import offsets_at_max, paper_cfg, paper_setup
+
+    from cooptele.sim import loop
 
     from cooptele.allocation import flight_problems as fp
 
@@ -772,7 +774,7 @@ def flight_problems():
     for over, n_samples, duration, every in (({}, 4, 3.0, 1), (_MODERATE, 2, None, 2)):
         s = paper_setup(duration=duration, **{"allocation.solver": "ipm", **over})
         off = jnp.asarray(offsets_at_max(paper_cfg(), n_samples, seed=7))
-        log = jax.jit(jax.vmap(lambda o: FLY(s.model, s.params, s.sample(o), s.ref_p, s.ref_v)[1]))(off)
+        log = jax.jit(jax.vmap(lambda o: loop.fly(s.model, s.params, s.sample(o), s.ref_p, s.ref_v)[1]))(off)
         prog, dims, elim, x0 = fp.programs(s.params, jax.tree.map(lambda a: a[:, ::every], log))
         assert dims == DIMS
         refs = [clarabel_solve(lane(prog, i), DIMS) for i in range(prog.q.shape[0])]
