@@ -8,7 +8,7 @@ surrogate operator (``cooptele.master.operator``: camera line of sight, OU perce
 error, reaction delay line, visual tracker / dead reckoning, route pursuit, arm), the
 team's sphere cover and its clearance to the ground and boxes
 (``cooptele.scenario.collision``), and the mission bookkeeping and metrics of
-``cooptele.sim.mission`` (``_tick``, ``_period``, ``finalize``). The flight controllers,
+``cooptele.sim.mission`` (``OperatorSource.tick``, ``end_period``, ``finalize``). The flight controllers,
 margins and flight metrics come from :mod:`experiments.baseline_numpy`.
 
 Noise: the operator draws three (3,) standard normals per tick (perception, motor,

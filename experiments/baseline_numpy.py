@@ -4,7 +4,7 @@ The same closed loop as :func:`cooptele.sim.loop.fly`, one sample at a time:
 
 * physics: ``mujoco.mj_step`` on a C ``MjModel`` whose tool bodies are moved to the
   sample's TRUE contacts (``body_pos`` / ``body_quat``, exactly what
-  :func:`cooptele.sim.loop.plant_model` does to the MJX model), 1 ms Euler;
+  :func:`cooptele.sim.plant.plant_model` does to the MJX model), 1 ms Euler;
 * every ``control_every`` steps, with zero-order hold: the pose controller (8), the
   closed-form allocation, the attitude-and-thrust controller (17)-(20) and the rotor
   mixer with clipping, all ported to NumPy from ``cooptele.control`` /
@@ -72,7 +72,7 @@ def plan_from_setup(setup, duration_steps: int | None = None) -> Plan:
     import jax
 
     from cooptele.model import geometry, mjcf
-    from cooptele.sim.loop import tool_body_ids
+    from cooptele.sim.plant import tool_body_ids
 
     cfg, fp = setup.cfg, setup.params
     f = lambda x: np.asarray(jax.device_get(x), np.float64)  # noqa: E731
@@ -234,7 +234,7 @@ def set_contacts(model: mujoco.MjModel, plan: Plan, grasp: Grasp) -> None:
 
 
 class State:
-    """TeamState of cooptele.sim.state.observe: p, R, v, w; R_v (n,3,3), w_v (n,3)."""
+    """TeamState of cooptele.model.state.observe: p, R, v, w; R_v (n,3,3), w_v (n,3)."""
 
     __slots__ = ("p", "R", "v", "w", "R_v", "w_v")
 
@@ -264,7 +264,7 @@ def team_wrench(P, s: State, a, alpha):
 
 
 def vehicle_load(m_v, s: State, a, alpha, r):
-    """loop.vehicle_load: m_i (a_i + g w_3) in the object frame, (n, 3)."""
+    """control.chain.vehicle_load: m_i (a_i + g w_3) in the object frame, (n, 3)."""
     g_b = s.R.T @ (GRAVITY * E3)
     a_b = s.R.T @ a
     return m_v * (a_b + cross(alpha, r) + cross(s.w, cross(s.w, r)) + g_b)
@@ -277,7 +277,7 @@ def hover_allocation(P, s: State):
 
 
 def control(P, r_nom, s: State, p_d, v_d, f_prev_w, with_att=False):
-    """loop.control with R_d = I, w_d = 0: (thrust (n,4), f_w (n,3), f_E (6,), n_sat, att (n,) or None)."""
+    """control.chain.control with R_d = I, w_d = 0: (thrust (n,4), f_w (n,3), f_E (6,), n_sat, att (n,) or None)."""
     # (8)
     e_p = p_d - s.p
     e_r = 0.5 * vee(s.R - s.R.T)  # attitude_error(R, I)

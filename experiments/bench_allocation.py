@@ -38,10 +38,11 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as Ps
 
-from cooptele.allocation import clarabel_ref
+from cooptele.testing import clarabel_ref
 
-from cooptele.allocation import random_problems as rp
-from cooptele.allocation import socp
+from cooptele import solver as socp
+from cooptele.allocation.program import allocation_dims
+from cooptele.testing import random_problems as rp
 from cooptele.fileio import write_json
 
 
@@ -91,9 +92,21 @@ def kernel_keys(over: dict) -> dict:
     return {k: v for k, v in over.items() if k.startswith("kernel")}
 
 
+def with_kernel(st, over: dict):
+    """``st`` with the SolverSettings entries of ``over`` and its kernel_* entries (kernel_lanes,
+    kernel_elastic, ...) applied to the Kernel's fields (lanes, elastic, ...)."""
+    plain = {k: v for k, v in over.items() if not k.startswith("kernel")}
+    st = st.replace(**plain)
+    kern = {k.removeprefix("kernel_"): v for k, v in over.items() if k.startswith("kernel_")}
+    if kern and st.kernel is not None:
+        st = st.replace(kernel=st.kernel.replace(**kern))
+    return st
+
+
 def parse_variants(specs, taken) -> dict:
     """--variant NAME:KEY=VALUE[,KEY=VALUE...] -> {NAME: {KEY: value}}; keys must be SolverSettings fields."""
-    fields = {f.name for f in dataclasses.fields(socp.SolverSettings)}
+    fields = {f.name for f in dataclasses.fields(socp.SolverSettings)} - {"kernel"}
+    fields |= {f"kernel_{f.name}" for f in dataclasses.fields(socp.Kernel)}
     out = {}
     for spec in specs:
         name, sep, body = spec.partition(":")
@@ -129,7 +142,6 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=14, help="ours, main phase (fixed count)")
     ap.add_argument("--chunk", type=int, default=None, help="ours: lanes per chunk; default 8 on CPU, none on GPU")
     ap.add_argument("--buffer", type=int, default=None, help="ours: straggler/elastic buffer lanes; default 4 x chunk")
-    ap.add_argument("--fused-linear", action="store_true", help="ours: the stacked-reduction QP path (socp fused_linear)")
     ap.add_argument("--kernel", choices=["xla", "pallas"], default="xla",
                     help="ours on the polyhedral QP: socp SolverSettings.kernel (pallas: one fused kernel per tile); "
                          "(with --xla-twin the xla path runs too, as ours_poly_xla*, in the same run)")
@@ -173,14 +185,13 @@ def main(argv=None):
     dtype = jnp.float64 if f64 else jnp.float32
     tol = args.tol if args.tol is not None else (1e-6 if f64 else 1e-4)
     base = socp.F64 if f64 else socp.F32
-    settings = base.replace(tol=tol if args.ours_tol is None else args.ours_tol, iterations=args.iterations,
-                            fused_linear=args.fused_linear)
+    settings = base.replace(tol=tol if args.ours_tol is None else args.ours_tol, iterations=args.iterations)
     if args.certificate_tol is not None:
         settings = settings.replace(certificate_tol=args.certificate_tol)
     main_only = settings.replace(elastic=False)
     chunk = args.chunk if args.chunk is not None else (8 if jax.default_backend() == "cpu" else None)
 
-    dims = rp.allocation_dims(3)
+    dims = allocation_dims(3)
     bmax = max(args.batches + [args.accuracy_n, args.clarabel_n])
     keys = jax.random.split(jax.random.PRNGKey(args.seed), bmax)
     progs_all = jax.jit(jax.vmap(lambda k: rp.sample_allocation(k, dtype=dtype)))(keys)
@@ -229,14 +240,15 @@ def main(argv=None):
                     + ("" if kel == kel_modes[0] else {"on": "_kel", "off": "_nokel"}[kel])
                 first_kel = kel == kel_modes[0]
                 for nm, st in (("", settings), ("_main_phase", main_only)):
-                    st = st.replace(**starts[cs])
+                    st = with_kernel(st, {k: v for k, v in starts[cs].items() if not k.startswith("kernel")})
                     if nm and not first_kel:  # the main phase does not depend on kernel_elastic
                         continue
                     if "socp" not in args.skip and first_kel:
                         solvers["socp" + sfx + nm] = (_compile(lambda p, st=st, el=el, d=d_s: ours(p, d, st, el)), "socp")
                     # a variant's kernel_* keys override the kernel options (its tile, kernel_elastic)
-                    pst = st.replace(kernel=args.kernel, kernel_lanes=args.kernel_lanes, kernel_warps=args.kernel_warps,
-                                     kernel_elastic=kel == "on").replace(**kernel_keys(starts[cs]))
+                    kernel = None if args.kernel == "xla" else socp.Kernel(
+                        lanes=args.kernel_lanes, warps=args.kernel_warps, elastic=kel == "on")
+                    pst = with_kernel(st.replace(kernel=kernel), kernel_keys(starts[cs]))
                     solvers["ours_poly" + sfx + nm] = (_compile(lambda p, st=pst, el=el, d=d_p: ours(p, d, st, el)), "poly")
                     # the xla twin of a variant that sets kernel_* keys only is the plain entry's: not rerun
                     twin_differs = cs == args.defaults[0] or set(starts[cs]) - set(kernel_keys(starts[cs]))
@@ -322,7 +334,6 @@ def main(argv=None):
                 "compact_after": socp.compaction_start(settings),
                 "variants": {cs: dict(starts[cs], names="plain" if cs == args.defaults[0] else "suffix _" + cs)
                              for cs in args.defaults},
-                "fused_linear": settings.fused_linear,
                 "elimination": {el: ("random_problems.wrench_elimination" if el == "closed" else "socp Householder QR")
                                 + ", in the timed call; solver names " + ("plain" if el == args.elimination[0] else "suffix _" + el)
                                 for el in args.elimination},

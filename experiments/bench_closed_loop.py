@@ -127,9 +127,10 @@ def _time(compiled, inputs, repeats):
 def _mission_program(cfg, s, duration, batch, seed):
     """(jitted fn, its args) of the mission for a cohort of ``batch`` subjects."""
     from cooptele.sim import mission as ms
+    from cooptele.sim import cohort as ch
 
     mp = ms.mission_params(cfg, time_limit=duration, dtype=s.ref_p.dtype)
-    cohort = ms.draw_cohort(cfg, mp, batch, seed)
+    cohort = ch.draw_cohort(cfg, mp, batch, seed)
 
     def one(sample, subject, key):
         return ms.fly_mission(s.model, s.params, mp, sample, subject, key, record=False)[0]
@@ -250,12 +251,13 @@ def _bench_baseline_mission(args, cfg, s):
     Its own cohort draw and NumPy noise streams: rates only (agreement with the JAX mission
     is tests/test_baseline.py's job, with the JAX noise stream)."""
     from cooptele.sim import mission as ms
+    from cooptele.sim import cohort as ch
     from experiments import baseline_mission as bm
 
     mp = ms.mission_params(cfg, time_limit=args.duration)
     n = args.baseline_samples
-    cohort = ms.draw_cohort(cfg, mp, n, args.seed)
-    subjects = [bm.subject_dict(ms.take(cohort.subject, i)) for i in range(n)]
+    cohort = ch.draw_cohort(cfg, mp, n, args.seed)
+    subjects = [bm.subject_dict(ch.take(cohort.subject, i)) for i in range(n)]
     offsets = np.asarray(cohort.sample.offsets, np.float64)
     plan = bm.plan_from_mission(s, mp)
     workers = args.workers or os.cpu_count()

@@ -1,8 +1,8 @@
-"""Tile shape of the Pallas QP kernel (socp SolverSettings.kernel="pallas") on a GPU, as JSON.
+"""Tile shape of the Pallas QP kernel (SolverSettings(kernel=Kernel(...))) on a GPU, as JSON.
 
-For each (kernel_lanes, kernel_warps): solves/s of ours on the polyhedral allocation
+For each (Kernel.lanes, Kernel.warps): solves/s of ours on the polyhedral allocation
 problems of bench_allocation (main phase and complete) at one batch, with the XLA path
-(kernel="xla") in the same run as the baseline.
+(kernel=None) in the same run as the baseline.
 
 Usage (device tool): python -m experiments.sweep_pallas_tiles --precision f32 --out $OUT/sweep_f32.json
 """
@@ -33,11 +33,12 @@ def main(argv=None):
     args = ap.parse_args(argv)
     f64 = args.precision == "f64"
     jax.config.update("jax_enable_x64", f64)
-    from cooptele.allocation import random_problems as rp
-    from cooptele.allocation import socp
+    from cooptele import solver as socp
+    from cooptele.allocation.program import allocation_dims
+    from cooptele.testing import random_problems as rp
 
     dt = jnp.float64 if f64 else jnp.float32
-    dims = rp.allocation_dims(3)
+    dims = allocation_dims(3)
     keys = jax.random.split(jax.random.PRNGKey(0), args.batch)
     progs = jax.jit(jax.vmap(lambda k: rp.sample_allocation(k, dtype=dt)))(keys)
     poly = jax.jit(jax.vmap(lambda p: rp.polyhedral_outer(p, dims)[0]))(progs)
@@ -61,9 +62,8 @@ def main(argv=None):
                 "iterations_median": float(np.median(np.asarray(info.iterations)))}, x
 
     rows, ref = [], {}
-    for label, st in [("xla", base)] + [(f"pallas {t}", base.replace(kernel="pallas", kernel_lanes=int(t.split("x")[0]),
-                                                                     kernel_warps=int(t.split("x")[1]),
-                                                                     kernel_elastic=args.kernel_elastic))
+    for label, st in [("xla", base)] + [(f"pallas {t}", base.replace(kernel=socp.Kernel(
+        lanes=int(t.split("x")[0]), warps=int(t.split("x")[1]), elastic=args.kernel_elastic)))
                                         for t in args.tiles]:
         for phase, s in (("main", st.replace(elastic=False)), ("complete", st)):
             try:

@@ -24,8 +24,7 @@ SEGMENT = 100  # control steps per compiled call: 1 s at the paper's 100 Hz
 _start = jax.jit(loop.start)
 _advance = jax.jit(loop.advance, static_argnames="record")
 _start_batch = jax.jit(jax.vmap(loop.start, in_axes=(None, None, 0)))
-_advance_batch = jax.jit(jax.vmap(functools.partial(loop.advance, record=False),
-                                  in_axes=(0, None, 0, 0, None, None, None)))
+_advance_batch = jax.jit(jax.vmap(functools.partial(loop.advance, record=False), in_axes=(0, 0, None, None, None)))
 
 
 @functools.lru_cache(maxsize=None)
@@ -51,13 +50,12 @@ def _segments(s):
 def fly(s, sample, record=True, start=None):
     """(Metrics, StepLog or None) of ``loop.fly(s.model, s.params, sample, s.ref_p, s.ref_v)``.
 
-    ``start``: (plant model, grasp, Carry) to fly from instead of ``loop.start``'s."""
-    m, grasp, carry = _start(s.model, s.params, sample) if start is None else start
+    ``start``: (Episode, Carry) to fly from instead of ``loop.start``'s."""
+    ep, carry = _start(s.model, s.params, sample) if start is None else start
     logs = []
     for k0 in _segments(s):
         sl = slice(k0, k0 + SEGMENT)
-        carry, log = _advance(m, s.params, grasp, carry, jnp.arange(k0, k0 + SEGMENT), s.ref_p[sl], s.ref_v[sl],
-                              record=record)
+        carry, log = _advance(ep, carry, jnp.arange(k0, k0 + SEGMENT), s.ref_p[sl], s.ref_v[sl], record=record)
         logs.append(log)
     log = jax.tree.map(lambda *xs: np.concatenate(xs), *logs) if record else None
     return mx.finalize(carry.acc, s.t_control), log
@@ -65,10 +63,10 @@ def fly(s, sample, record=True, start=None):
 
 def fly_batch(s, samples):
     """Metrics (leading batch axis) of ``jax.vmap(loop.fly)`` over ``samples`` (record off)."""
-    m, grasp, carry = _start_batch(s.model, s.params, samples)
+    ep, carry = _start_batch(s.model, s.params, samples)
     for k0 in _segments(s):
         sl = slice(k0, k0 + SEGMENT)
-        carry = _advance_batch(m, s.params, grasp, carry, jnp.arange(k0, k0 + SEGMENT), s.ref_p[sl], s.ref_v[sl])[0]
+        carry = _advance_batch(ep, carry, jnp.arange(k0, k0 + SEGMENT), s.ref_p[sl], s.ref_v[sl])[0]
     return jax.vmap(lambda a: mx.finalize(a, s.t_control))(carry.acc)
 
 

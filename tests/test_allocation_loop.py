@@ -39,17 +39,6 @@ def _step(params, wrench):
     return f_e, f_ip, info, chi(f_cf), chi(f_ip)
 
 
-def test_ipm_keeps_the_joint_cone_where_the_closed_form_leaves_it():
-    p = paper_setup(duration=1.0, **{"vehicles.cone_half_angle_deg": 5.0}).params
-    # sideways force plus yaw torque: the min-norm split tilts one vehicle past 5 deg,
-    # but internal forces can share the tilt out
-    f_e, f_ip, info, chi_cf, chi_ip = _step(p, [0.0, 3.0, 44.1, 0.0, 0.0, 0.6])
-    assert chi_cf[:, 0].max() > 0.01
-    assert int(info.status) == Status.CONVERGED
-    assert chi_ip.max() <= 1e-6
-    np.testing.assert_allclose(np.asarray(p.nominal.G @ f_ip.reshape(-1)), np.asarray(f_e), atol=1e-6)
-
-
 def test_ipm_flags_a_wrench_the_cone_cannot_give_and_keeps_the_cones():
     p = paper_setup(duration=1.0, **{"vehicles.cone_half_angle_deg": 5.0}).params
     # 6.7 N sideways with 44 N up needs a tilt of 8.7 deg: beyond every vehicle's 5 deg cone

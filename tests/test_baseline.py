@@ -10,7 +10,6 @@
   start / period / finalize.
 """
 
-import sys
 from pathlib import Path
 
 import jax
@@ -20,10 +19,9 @@ import numpy as np
 import pytest
 
 from cooptele.config import load_config
-from cooptele.control import pose
 from cooptele.master import operator as op
 from cooptele.model import geometry, mjcf
-from cooptele.sim import build, loop
+from cooptele.sim import build, episode, loop, plant
 from cooptele.sim import mission as ms
 
 from helpers import offsets_at_max, paper_setup
@@ -54,16 +52,15 @@ def jax_flight(world):
 
 
 def _jax_trajectory(s, sample):
-    """qpos after every control period and the StepLog (loop.fly's start / control_period
-    scan with the state read out at every step), and loop.fly's Metrics."""
+    """qpos after every control period and the StepLog (the episode's periods with the state
+    read out after each), and loop.fly's Metrics."""
 
     def run(sample):
-        m, grasp, carry = loop.start(s.model, s.params, sample)
-        eye, zero = jnp.eye(3), jnp.zeros(3)
+        ep, carry = loop.start(s.model, s.params, sample)
 
         def body(c, xs):
             k, p_d, v_d = xs
-            c, log = loop.control_period(m, s.params, grasp, c, k, pose.PoseRef(p=p_d, v=v_d, R=eye, w=zero))
+            c, (log, _) = episode.period(ep, c, k, (p_d, v_d))
             return c, (c.data.qpos, log)
 
         carry, (qpos, log) = jax.lax.scan(body, carry, (jnp.arange(s.steps), s.ref_p, s.ref_v))
@@ -76,7 +73,7 @@ def _jax_trajectory(s, sample):
 def test_true_grasp_matches_cooptele_geometry(world):
     s, plan, off = world
     g_np = bl.true_grasp(plan, off[0])
-    g_jx = jax.device_get(loop.true_grasp(s.params, s.sample(off[0])))
+    g_jx = jax.device_get(plant.true_grasp(s.params, s.sample(off[0])))
     for name in ("contact", "frame", "r", "r_b", "neutral"):
         np.testing.assert_allclose(getattr(g_np, name), np.asarray(getattr(g_jx, name)), atol=1e-12,
                                    err_msg=f"grasp.{name}")  # fmt: skip
@@ -116,7 +113,7 @@ def test_moving_tools_equals_compiling_at_true_contacts(world):
     s, plan, off = world
     nominal = geometry.grasp_from_config(s.cfg, np.zeros((3, 2)))
     g = bl.true_grasp(plan, off[1])
-    compiled = mjcf.build_model(s.cfg, jax.device_get(loop.true_grasp(s.params, s.sample(off[1]))), nominal)
+    compiled = mjcf.build_model(s.cfg, jax.device_get(plant.true_grasp(s.params, s.sample(off[1]))), nominal)
     moved = mujoco.MjModel.from_xml_string(plan.xml)
     bl.set_contacts(moved, plan, g)
     da, db = mujoco.MjData(compiled), mujoco.MjData(moved)
@@ -159,16 +156,16 @@ def mission_world():
 
 @pytest.fixture(scope="module")
 def jax_mission(mission_world):
-    """One compiled program: per-period qpos and x_d (mission_start + scan of _period) and
+    """One compiled program: per-period qpos and x_d (mission_start + scan of the period) and
     the MissionMetrics of finalize (= fly_mission's); mp / subject are traced arguments."""
     _, s, _, _ = mission_world
 
     def run(mp, subject, key, sample):
-        m, grasp, rigid, carry = ms.mission_start(s.model, s.params, mp, sample, subject, key)
+        ep, carry = ms.mission_start(s.model, s.params, mp, sample, subject, key)
 
         def body(c, k):
-            c, _ = ms._period(m, s.params, mp, subject, grasp, rigid, c, k)
-            return c, (c.data.qpos, c.dev.x_d)
+            c, _ = episode.period(ep, c, k, None)
+            return c, (c.data.qpos, c.source.dev.x_d)
 
         carry, out = jax.lax.scan(body, carry, jnp.arange(mp.periods))
         return out, ms.finalize(carry, s.params, mp)

@@ -169,11 +169,17 @@ def _grid_sweep_checks(sw, res, tmp_path, name, points):
     assert (tmp_path / name / "versions.json").exists()
 
 
-def test_shipped_kp_kd_grid_runs_with_summary_per_point(tmp_path):
+def test_shipped_kp_kd_grid_runs_with_summary_per_point_and_a_timeseries(tmp_path):
     sw = load_sweep(ROOT / "configs/sweeps/kp_kd_ci.yaml")
-    _grid_sweep_checks(sw, run(sw, tmp_path / "kp_kd_ci"), tmp_path, "kp_kd_ci", 4)
+    res = run(sw, tmp_path / "kp_kd_ci")
+    _grid_sweep_checks(sw, res, tmp_path, "kp_kd_ci", 4)
+    ts = pd.read_parquet(tmp_path / "kp_kd_ci" / "timeseries.parquet")
+    assert len(ts) == len(res) * 4 and list(ts[ts["sample"] == 0]["step"]) == [0, 25, 50, 75]
+    # the kept position error at step 0 is the start's (zero error), later the flight's
+    assert np.allclose(ts[ts["step"] == 0]["pos_err"], 0.0, atol=1e-6) and (ts["pos_err"] <= res["max_position_error_m"].max()).all()
 
 
+@pytest.mark.slow
 def test_shipped_epsilon_grid_with_timeseries_equal_to_the_flight_log_downsampled(tmp_path):
     """epsilon_ci keeps p, pos_err, att_err, f_alloc every 10 control steps: the rows equal
     a separately flown sample's StepLog at steps 0, 10, 20, ...; the metrics those of fly."""

@@ -6,10 +6,12 @@ import numpy as np
 import pydantic
 import pytest
 
+from cooptele.config import defaults
 from cooptele.config.master_schema import EnvironmentConfig
+from cooptele.model.shapes import box, cylinder, sphere
 from cooptele.scenario import collision as co
 
-ENV = co.paper_environment()  # box x in [-3.5, -0.5], y in [-3, 3], z in [-1.5, 1.5]; ground -1
+ENV = defaults.paper_environment()  # box x in [-3.5, -0.5], y in [-3, 3], z in [-1.5, 1.5]; ground -1
 C, H = ENV.box_center[0], ENV.box_half[0]
 
 
@@ -96,7 +98,7 @@ def _covered(points, centres, radii, tol=1e-9):
 
 def test_cylinder_cover_covers_its_surface():
     R, Hh = 0.12, 0.30
-    c, r = co.sphere_cover_cylinder(R, Hh, n_theta=8, n_z=3, n_r=2)
+    c, r = cylinder.cover_surface(R, Hh, n_theta=8, n_z=3, n_r=2)
     assert c.shape == (8 * (3 + 4), 3) and r.shape == (8 * 7,)
     key1, key2, key3 = jax.random.split(jax.random.PRNGKey(1), 3)
     th = jax.random.uniform(key1, (3000,), maxval=2 * np.pi)
@@ -114,14 +116,14 @@ def test_cylinder_cover_covers_its_surface():
 
 def test_box_and_sphere_covers():
     half = jnp.array([0.2, 0.1, 0.05])
-    c, r = co.sphere_cover_box(half, n=3)
+    c, r = box.cover_surface(half, n=3)
     assert c.shape == (54, 3)
     u = jax.random.uniform(jax.random.PRNGKey(2), (2000, 3), minval=-1.0, maxval=1.0)
     face = jax.random.randint(jax.random.PRNGKey(3), (2000,), 0, 6)
     axis, side = face // 2, jnp.where(face % 2 == 0, -1.0, 1.0)
     pts = u.at[jnp.arange(2000), axis].set(side) * half
     assert _covered(np.asarray(pts), np.asarray(c), np.asarray(r))
-    cs, rs = co.sphere_cover_sphere(0.15)
+    cs, rs = sphere.cover_surface(0.15)
     np.testing.assert_allclose(cs, 0.0) and np.testing.assert_allclose(rs, [0.15])
 
 

@@ -30,11 +30,11 @@ def test_hover_balances_weight_and_holds_within_1mm_for_5s():
 def test_attitude_controller_recovers_30deg_tilt_within_1deg_in_1s():
     s = paper_setup(duration=2.0, **{"reference.kind": "hover"})
     sample = s.sample()
-    m, grasp, carry = loop.start(s.model, s.params, sample)
+    ep, carry = loop.start(s.model, s.params, sample)
     tilt = so3.mat_to_quat(so3.rot_axis_angle(jnp.array([1.0, 1.0, 0.0]) / jnp.sqrt(2.0), jnp.deg2rad(30.0)))
     d = carry.data
     carry = carry.replace(data=d.replace(qpos=d.qpos.at[7:11].set(tilt)))
-    _, log = fly(s, sample, start=(m, grasp, carry))
+    _, log = fly(s, sample, start=(ep, carry))
     err = np.rad2deg(np.asarray(log.vehicle_att_err)[:, 0])
     t = np.asarray(log.t)
     assert err[0] == pytest.approx(30.0, abs=0.5)

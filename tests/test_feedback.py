@@ -6,6 +6,7 @@ import numpy as np
 import pydantic
 import pytest
 
+from cooptele.config import defaults
 from cooptele.config.master_schema import FeedbackConfig
 from cooptele.master import feedback as fb
 
@@ -13,7 +14,7 @@ N_O = jnp.array([0.6, 0.0, 0.8])  # a unit vector away from the obstacle
 
 
 def _p(**kw):
-    return fb.default_feedback_params(**kw)  # k_o = 0.1 s, f_o_max = 4 N, a_max = 1 m/s^2
+    return defaults.default_feedback_params(**kw)  # k_o = 0.1 s, f_o_max = 4 N, a_max = 1 m/s^2
 
 
 # ----------------------------------------------------------------------------- (23), (22)

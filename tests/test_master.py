@@ -6,6 +6,7 @@ import numpy as np
 import pydantic
 import pytest
 
+from cooptele.config import defaults
 from cooptele.config.master_schema import MasterConfig
 from cooptele.master import device as dv
 from cooptele.master import feedback as fb
@@ -28,7 +29,7 @@ def _roll(params, state, f_h_fn, f_c_fn, n):
 
 
 def test_datasheet_defaults_and_config_agree():
-    p = dv.omega3_params()
+    p = defaults.omega3_params()
     assert float(p.workspace_radius) == pytest.approx(0.080)  # diameter 160 mm
     assert float(p.workspace_half_height) == pytest.approx(0.055)  # height 110 mm
     assert float(p.force_limit) == pytest.approx(12.0)
@@ -48,8 +49,8 @@ def test_config_rejects_unknown_and_unstable():
 
 
 def test_no_hand_force_returns_to_centre_and_stays_inside():
-    p = dv.omega3_params()
-    f = fb.default_feedback_params()
+    p = defaults.omega3_params()
+    f = defaults.default_feedback_params()
     s0 = dv.device_init(p).replace(x_m=jnp.array([0.07, -0.03, 0.05]), v_m=jnp.array([0.3, 0.2, -0.1]))
     _, xs = _roll(
         p, s0, lambda s: jnp.zeros(3), lambda s: fb.centring_force(f, s.x_m, s.v_m), 3000
@@ -61,7 +62,7 @@ def test_no_hand_force_returns_to_centre_and_stays_inside():
 
 @pytest.mark.parametrize("axis,limit_name", [(0, "workspace_radius"), (2, "workspace_half_height")])
 def test_walls_hold_the_probe(axis, limit_name):
-    p = dv.omega3_params()
+    p = defaults.omega3_params()
     push = jnp.zeros(3).at[axis].set(10.0)  # 10 N outward, held
     _, xs = _roll(p, dv.device_init(p), lambda s: push, lambda s: jnp.zeros(3), 2000)
     lim = float(getattr(p, limit_name))
@@ -73,7 +74,7 @@ def test_walls_hold_the_probe(axis, limit_name):
 
 
 def test_wall_force_is_zero_inside_and_c1_at_the_boundary():
-    p = dv.omega3_params()
+    p = defaults.omega3_params()
     v0 = jnp.zeros(3)
     assert np.allclose(dv.wall_force(p, jnp.array([0.05, 0.05, 0.0]), v0), 0.0)
     g = jax.grad(lambda x: dv.wall_force(p, jnp.array([x, 0.0, 0.0]), v0)[0])
@@ -82,7 +83,7 @@ def test_wall_force_is_zero_inside_and_c1_at_the_boundary():
 
 
 def test_force_limit_by_norm():
-    p = dv.omega3_params(damping=0.0, coulomb=0.0)
+    p = defaults.omega3_params(damping=0.0, coulomb=0.0)
     s0 = dv.device_init(p)
     f_c = jnp.array([30.0, 40.0, 0.0])  # 50 N requested
     s1 = dv.device_step(p, s0, jnp.zeros(3), f_c, DT)
@@ -92,7 +93,7 @@ def test_force_limit_by_norm():
 
 
 def test_reference_is_the_integrated_scaled_probe():
-    p = dv.omega3_params()
+    p = defaults.omega3_params()
     s = dv.device_init(p, x_d0=jnp.array([1.0, 2.0, 3.0])).replace(x_m=jnp.array([0.01, -0.02, 0.0]))
     np.testing.assert_allclose(dv.reference_rate(p, s), [0.1, -0.2, 0.0])
     s1 = dv.device_step(p, s, jnp.zeros(3), jnp.zeros(3), DT)
@@ -103,8 +104,8 @@ def test_reference_is_the_integrated_scaled_probe():
 
 
 def test_vmap_jit_and_finite_gradient():
-    p = dv.omega3_params()
-    f = fb.default_feedback_params()
+    p = defaults.omega3_params()
+    f = defaults.default_feedback_params()
 
     def final(mass, x0):
         q = p.replace(mass=mass)

@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 from cooptele.master import operator as op
 from cooptele.sim import mission as ms
+from cooptele.sim import cohort as ch
 
 from helpers import PAPER, paper_cfg, paper_setup
 
@@ -34,17 +35,25 @@ def world():
     return cfg, paper_setup(1.0)
 
 
-def test_default_operator_completes_while_a_sample_driven_into_the_box_fails(world):
+def test_one_batch_completes_fails_and_switches_feedback_by_its_weights(world):
+    """One vmapped batch: the default operator with feedback completes; a subject driven into
+    the box is flagged COLLIDED and frozen while the others fly on; two rows with every
+    feedback weight 0 but different feedback gains are identical (the weights, not the
+    gains, switch the feedback)."""
     cfg, s = world
     mp = ms.mission_params(cfg, time_limit=40.0)
     good = _mean_subject(cfg, mp)
     # A subject whose route runs straight through the box to the target.
     bad = good.replace(waypoints=jnp.stack([mp.env.start, (mp.env.start + mp.env.target) / 2,
                                             (mp.env.start + mp.env.target) / 2, mp.env.target]))  # fmt: skip
-    cohort = ms.Cohort(sample=_rows([s.sample(), s.sample()]), subject=_rows([good, bad]),
-                       key=jax.random.split(jax.random.PRNGKey(0), 2))  # fmt: skip
-    fbp = ms.stack_feedback([mp.feedback, ms.feedback_off(mp.feedback)])
-    met = jax.device_get(ms.BatchRunner(s, mp, segment=1000).run(cohort, fbp))
+    off_a = ms.feedback_off(mp.feedback)
+    off_b = ms.feedback_off(mp.feedback.replace(k_1=3 * mp.feedback.k_1, k_h=0.5 * mp.feedback.k_h,
+                                                f_o_max=jnp.asarray(9.0)))  # fmt: skip
+    cohort = ch.Cohort(sample=_rows([s.sample()] * 4), subject=_rows([good, bad, good, good]),
+                       key=jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(0), jax.random.PRNGKey(4),
+                                      jax.random.PRNGKey(4)]))  # fmt: skip
+    fbp = ch.stack_feedback([mp.feedback, ms.feedback_off(mp.feedback), off_a, off_b])
+    met = jax.device_get(ch.BatchRunner(s, mp, segment=1000).run(cohort, fbp))
     # Row 0: the default operator with feedback completes, without touching anything.
     assert ms.Outcome(int(met.outcome[0])) == ms.Outcome.COMPLETED
     assert bool(met.completed[0]) and not bool(met.collided[0]) and not bool(met.diverged[0])
@@ -63,24 +72,10 @@ def test_default_operator_completes_while_a_sample_driven_into_the_box_fails(wor
     assert ms.part_names(cfg)[int(met.collision_part[1])]  # a named part
     assert float(met.min_clearance_m[1]) <= 0.0
     assert abs(float(met.flown_time_s[1]) - float(met.collision_time_s[1])) < 2e-3
-
-
-def test_feedback_on_off_in_one_batch_identical_when_all_weights_zero(world):
-    cfg, s = world
-    mp = ms.mission_params(cfg, time_limit=0.6)
-    subj = _mean_subject(cfg, mp)
-    cohort = ms.Cohort(sample=_rows([s.sample()] * 3), subject=_rows([subj] * 3),
-                       key=jnp.stack([jax.random.PRNGKey(4)] * 3))  # fmt: skip
-    off_a = ms.feedback_off(mp.feedback)
-    off_b = ms.feedback_off(mp.feedback.replace(k_1=3 * mp.feedback.k_1, k_h=0.5 * mp.feedback.k_h,
-                                                f_o_max=jnp.asarray(9.0)))  # fmt: skip
-    fbp = ms.stack_feedback([off_a, off_b, mp.feedback])
-    met = jax.device_get(ms.BatchRunner(s, mp, segment=60).run(cohort, fbp))
+    # Rows 2 and 3: feedback weights 0, gains different: the same mission, bit for bit.
     for leaf in jax.tree.leaves(met):
-        np.testing.assert_array_equal(np.asarray(leaf)[0], np.asarray(leaf)[1])
-    # ...while the weights, not the gains, are what switch the feedback.
-    assert float(met.mean_feedback_force_N[0]) < 1e-9 and float(met.mean_feedback_force_N[2]) > 0.1
-    assert float(met.flight.tracking_performance_m[2]) != float(met.flight.tracking_performance_m[0])
+        np.testing.assert_array_equal(np.asarray(leaf)[2], np.asarray(leaf)[3])
+    assert float(met.mean_feedback_force_N[2]) < 1e-9 and float(met.mean_feedback_force_N[0]) > 0.1
 
 
 @pytest.mark.slow
@@ -106,12 +101,13 @@ def test_gradient_of_smooth_mission_loss_wrt_feedback_gain_and_kp_is_finite(worl
 
 
 def test_study_cli_tiny_and_resumable(tmp_path):
-    """3 subjects in chunks of 2; a lost chunk is recomputed alone and the tables are unchanged."""
+    """3 subjects in chunks of 2 on the batch engine; a lost chunk is recomputed alone and the
+    tables are unchanged; another study in the same folder is refused with one line."""
     from cooptele.cli import app
 
     out = tmp_path / "study"
-    args = ["study", str(ROOT / PAPER), "--subjects", "3", "--chunk", "2", "--time-limit", "0.5",
-            "--segment", "0.5", "--out", str(out)]  # fmt: skip
+    args = ["study", str(ROOT / PAPER), "--subjects", "3", "--chunk", "2", "--lanes", "2", "--time-limit", "0.5",
+            "--out", str(out)]  # fmt: skip
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     table = json.loads((out / "table.json").read_text())
@@ -120,13 +116,22 @@ def test_study_cli_tiny_and_resumable(tmp_path):
     rows = (out / "subjects.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 6
     assert "Table I" in (out / "table.md").read_text()
+    subj = {r.split(",")[0] for r in rows[1:]}
+    assert subj == {"0", "1", "2"}
+    # both arms of a subject: the same operator (the draw index is the subject)
+    import pandas as pd
+
+    res_df = pd.read_parquet(out / "results.parquet")
+    on, off = res_df[res_df["point"] == 0].set_index("draw"), res_df[res_df["point"] == 1].set_index("draw")
+    assert (on["operator.delay_s"] == off["operator.delay_s"]).all()
+    assert (on["mean_feedback_force_N"] > 0).all() and (off["mean_feedback_force_N"] < 1e-9).all()
     # resume: chunk 1 lost, chunk 0 kept (its file is not rewritten)
-    (out / "chunks" / "chunk_000001.json").unlink()
-    mtime0 = (out / "chunks" / "chunk_000000.json").stat().st_mtime_ns
+    (out / "chunks" / "chunk_000001.parquet").unlink()
+    mtime0 = (out / "chunks" / "chunk_000000.parquet").stat().st_mtime_ns
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
-    assert (out / "chunks" / "chunk_000000.json").stat().st_mtime_ns == mtime0
+    assert (out / "chunks" / "chunk_000000.parquet").stat().st_mtime_ns == mtime0
     assert (out / "subjects.csv").read_text().strip().splitlines() == rows
     # another study in the same folder is refused with one line
     res = CliRunner().invoke(app, [*args[:-2], "--seed", "5", "--out", str(out)])
-    assert res.exit_code == 2 and "holds a different study" in res.output
+    assert res.exit_code == 2 and "holds a different sweep" in res.output

@@ -8,8 +8,8 @@ import pytest
 from mujoco import mjx
 
 from cooptele.model import geometry, mjcf
-from cooptele.sim import loop
-from cooptele.sim.state import observe
+from cooptele.sim import plant
+from cooptele.model.state import observe
 
 from helpers import paper_setup
 
@@ -29,13 +29,13 @@ def test_qpos_agree_over_500_steps(with_offsets):
     cfg = s.cfg
     off = np.array([[0.03, 0.0], [-0.021, 0.021], [0.0, -0.03]]) if with_offsets else np.zeros((3, 2))
     sample = s.sample(off)
-    grasp = loop.true_grasp(s.params, sample)
+    grasp = plant.true_grasp(s.params, sample)
     # C: a model compiled directly at the true contacts (nominal mounting of the vehicles)
     nominal = geometry.grasp_from_config(cfg, np.zeros((3, 2)))
     mc = mjcf.build_model(cfg, jax.device_get(grasp), nominal)
     dc = mujoco.MjData(mc)
     # MJX: the nominal model with the true contacts put into its traced body_pos/body_quat
-    mx = loop.plant_model(s.model, s.params, grasp)
+    mx = plant.plant_model(s.model, s.params, grasp)
     dx = mjx.make_data(mx)
     hover = (cfg.object.mass / 3 + cfg.vehicles.mass) * 9.81 / 4
     ctrl = _controls(mc.nu, STEPS, hover)

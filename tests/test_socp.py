@@ -15,13 +15,14 @@ import pytest
 
 clarabel = pytest.importorskip("clarabel")
 
-from cooptele.allocation import clarabel_ref  # noqa: E402
+from cooptele.testing import clarabel_ref  # noqa: E402
 
-from cooptele.allocation import random_problems as rp  # noqa: E402
-from cooptele.allocation import cones, lanes  # noqa: E402
-from cooptele.allocation import socp  # noqa: E402
+from cooptele.allocation.program import allocation_dims, wrench_map  # noqa: E402
+from cooptele.testing import random_problems as rp  # noqa: E402
+from cooptele import solver as socp  # noqa: E402
+from cooptele.solver import cones, lanes, phases  # noqa: E402
 
-DIMS = rp.allocation_dims(3)
+DIMS = allocation_dims(3)
 N_RANDOM = 1000
 N_PLANTED = 200
 N_INFEASIBLE = 64
@@ -155,15 +156,15 @@ def test_blocked_elastic_rows_equal_dense():
             assert [b for _, _, b in runs] == [0, 1, 2]
         pl = jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), pr)
         el = jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), jax.vmap(rp.wrench_elimination)(pr.A, pr.b))
-        prog_i, el = socp._prepare(pl, dims, el)
+        prog_i, el = phases._prepare(pl, dims, el)
         # every row of G reads one vehicle: the declared blocks are where G is nonzero
         G = np.asarray(prog_i.G)
         row_blk = np.concatenate([np.full(e - a, b) for a, e, b in runs])
         for b in range(3):
             off = np.delete(G[row_blk == b], np.s_[3 * b : 3 * b + 3], axis=1)
             assert np.all(off == 0.0)
-        blk = socp._elastic(prog_i, el, 1e6, idims)
-        dense = socp._elastic(prog_i, el, 1e6)
+        blk = phases._elastic(prog_i, el, 1e6, idims)
+        dense = phases._elastic(prog_i, el, 1e6)
         assert isinstance(blk.G, lanes._BlockedG) and not isinstance(dense.G, lanes._BlockedG)
         lay = cones._layout_internal(idims)
         L = pl.q.shape[-1]
@@ -237,7 +238,7 @@ def test_elimination():
     np.testing.assert_allclose(cf.R, el.R, atol=1e-13)
     np.testing.assert_allclose(cf.x_p, el.x_p, atol=1e-12)
     np.testing.assert_allclose(np.linalg.matrix_rank(np.asarray(cf.N)), 3)
-    np.testing.assert_allclose(rp.wrench_map(_positions(prog)), prog.A, atol=0)
+    np.testing.assert_allclose(wrench_map(_positions(prog)), prog.A, atol=0)
     # socp's generic "null space given" elimination (Cholesky of A A^T) agrees with the closed form
     gn = socp.elimination_from_nullspace(prog.A, prog.b, cf.N)
     np.testing.assert_allclose(gn.R, cf.R, atol=1e-13)
@@ -357,9 +358,9 @@ def test_chunked_gradient_equals_lane_last_gradient():
 
 
 @pytest.mark.slow
-def test_polyhedral_qp_matches_clarabel_both_code_paths():
-    """Linear cones only (the polyhedral problems of the benchmark): the generic cone code
-    and the stacked-reduction path (fused_linear) agree with each other and with Clarabel."""
+def test_polyhedral_qp_matches_clarabel():
+    """Linear cones only (the polyhedral problems of the benchmark, the CPU layout in chunks
+    of 8): every problem Clarabel solves converges, to its objective and feasibility."""
     progs, _, _ = problems()
     n = 200
     sub = jax.tree.map(lambda a: a[:n], progs)
@@ -367,13 +368,7 @@ def test_polyhedral_qp_matches_clarabel_both_code_paths():
     pdims = rp.polyhedral_outer(lane(sub, 0), DIMS)[1]
     assert pdims.soc == () and pdims.n_lin == 111
     st = socp.F64.replace(tol=1e-9, iterations=30)
-    out = {fl: jax.jit(lambda p, fl=fl: socp.solve_batch(p, pdims, settings=st.replace(fused_linear=fl), chunk=8))(poly)
-           for fl in (False, True)}
-    (x0, i0), (x1, i1) = out[False], out[True]
-    np.testing.assert_array_equal(np.asarray(i0.status), np.asarray(i1.status))
-    conv = np.asarray(i0.status) == socp.Status.CONVERGED
-    obj = lambda x: jax.vmap(objective)(poly, x)  # noqa: E731
-    np.testing.assert_allclose(np.asarray(obj(x1))[conv], np.asarray(obj(x0))[conv], rtol=1e-8, atol=1e-8)
+    x1, i1 = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st, chunk=8))(poly)
     n_cmp = 0
     for i in range(n):
         xr, stc = clarabel_solve(lane(poly, i), pdims)
@@ -449,19 +444,19 @@ def _pallas_lane_extents(closed, tiles=False):
 
 @pytest.mark.slow
 def test_pallas_kernel_on_buffers_equals_xla_path():
-    """kernel_buffers: the first compact_after iterations of every lane on the XLA path, the
+    """Kernel.buffers: the first compact_after iterations of every lane on the XLA path, the
     kernel (Pallas' interpreter) on the straggler buffers only: the XLA path's statuses,
     solutions and iteration counts; the kernel runs on the buffers' lanes, not the batch's."""
     poly, pdims = _polyhedral_lanes()
     st = socp.F64.replace(tol=1e-9, iterations=30, compact_after=3)
-    sk = st.replace(kernel="pallas", kernel_lanes=8, kernel_buffers=True)
+    sk = st.replace(kernel=socp.Kernel(lanes=8, buffers=True))
     xa, ia = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))(poly)
     xk, ik = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=sk))(poly)
-    # 37 lanes: buffers of ceil(37 / 8) = 5 lanes, one tile of 8; without kernel_buffers the
+    # 37 lanes: buffers of ceil(37 / 8) = 5 lanes, one tile of 8; without Kernel.buffers the
     # kernel takes the whole batch (5 tiles, 40 lanes)
     trace = lambda s: jax.make_jaxpr(lambda p: socp.solve_batch(p, pdims, settings=s))(poly)  # noqa: E731
     assert _pallas_lane_extents(trace(sk)) == [8]
-    assert _pallas_lane_extents(trace(sk.replace(kernel_buffers=False))) == [40]
+    assert _pallas_lane_extents(trace(sk.replace(kernel=socp.Kernel(lanes=8)))) == [40]
     assert _pallas_lane_extents(trace(st)) == []
     status, its = np.asarray(ia.status), np.asarray(ia.iterations)
     assert np.sum((its > 3) & (status == socp.Status.CONVERGED)) >= 5  # buffers ran, and converged lanes there
@@ -474,18 +469,18 @@ def test_pallas_kernel_on_buffers_equals_xla_path():
 
 @pytest.mark.slow
 def test_pallas_elastic_tile_equals_xla_path():
-    """kernel_elastic_lanes / kernel_elastic_warps: the elastic kernel (dense 9-column rows) on
+    """Kernel.elastic_lanes / elastic_warps: the elastic kernel (dense 9-column rows) on
     tiles of one lane while the main phase's kernel keeps tiles of 8 (Pallas' interpreter):
     the XLA path's statuses, solutions and iteration counts; the traced program holds the
     two kernels with those tiles."""
     poly, pdims = _polyhedral_lanes()
     dd = pdims.replace(blocks=())
     st = socp.F64.replace(tol=1e-9, iterations=30)
-    sk = st.replace(kernel="pallas", kernel_lanes=8, kernel_elastic=True, kernel_elastic_lanes=1, kernel_elastic_warps=4)
+    sk = st.replace(kernel=socp.Kernel(lanes=8, elastic=True, elastic_lanes=1, elastic_warps=4))
     trace = lambda s: jax.make_jaxpr(lambda p: socp.solve_batch(p, dd, settings=s))(poly)  # noqa: E731
     # main phase: 37 lanes in tiles of 8 (40); elastic phase: a buffer of 16 lanes in tiles of 1, or of 8 by default
     assert _pallas_lane_extents(trace(sk), tiles=True) == [(40, 8), (16, 1)]
-    assert _pallas_lane_extents(trace(sk.replace(kernel_elastic_lanes=None)), tiles=True) == [(40, 8), (16, 8)]
+    assert _pallas_lane_extents(trace(sk.replace(kernel=socp.Kernel(lanes=8, elastic=True))), tiles=True) == [(40, 8), (16, 8)]
     xa, ia = jax.jit(lambda p: socp.solve_batch(p, dd, settings=st))(poly)
     xk, ik = jax.jit(lambda p: socp.solve_batch(p, dd, settings=sk))(poly)
     status = np.asarray(ia.status)
@@ -497,7 +492,7 @@ def test_pallas_elastic_tile_equals_xla_path():
 
 _TRACE_CONTEXT_SCRIPT = """
 import jax, jax.numpy as jnp
-from cooptele.allocation import pallas_qp
+from cooptele.solver import pallas_qp
 L, M, k = 8, 16, 3
 g = jax.jit(lambda h: jnp.sum(h, axis=0))
 h = jnp.ones((M, L))
@@ -531,7 +526,7 @@ def test_pallas_kernel_smoke():
     poly = jax.tree.map(lambda a: a[:8], poly)
     st = socp.F64.replace(tol=1e-9, iterations=30, elastic=False)
     xa, ia = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))(poly)
-    xk, ik = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st.replace(kernel="pallas", kernel_lanes=8)))(poly)
+    xk, ik = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st.replace(kernel=socp.Kernel(lanes=8))))(poly)
     status = np.asarray(ia.status)
     conv = status == socp.Status.CONVERGED
     assert conv.sum() >= 6
@@ -540,20 +535,20 @@ def test_pallas_kernel_smoke():
 
 @pytest.mark.slow
 def test_pallas_kernel_equals_xla_path():
-    """kernel="pallas" (the fused QP kernel of pallas_qp, here in Pallas' interpreter) on
+    """Kernel() (the fused QP kernel of pallas_qp, here in Pallas' interpreter) on
     polyhedral problems: the same statuses, solutions and SolverInfo as the XLA path, on
     feasible, planted-active and infeasible lanes (37 lanes: tiles of 16 padded), both
-    phases (main k = 3, elastic k = 9 with kernel_elastic, blocked rows and dense ones;
+    phases (main k = 3, elastic k = 9 with Kernel.elastic, blocked rows and dense ones;
     the default, main phase only, too); jax.vmap(solve) reaches the kernel too; its gradient equals the XLA path's on
     converged lanes."""
     poly, pdims = _polyhedral_lanes()
     st = socp.F64.replace(tol=1e-9, iterations=30)
-    sp = st.replace(kernel="pallas", kernel_lanes=16, kernel_elastic=True)
+    sp = st.replace(kernel=socp.Kernel(lanes=16, elastic=True))
     xa, ia = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=st))(poly)
     xb, ib = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=sp))(poly)
     status = np.asarray(ia.status)
     # the default: the kernel in the main phase only, the elastic phase on the XLA path
-    xm, im = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=sp.replace(kernel_elastic=False)))(poly)
+    xm, im = jax.jit(lambda p: socp.solve_batch(p, pdims, settings=sp.replace(kernel=socp.Kernel(lanes=16))))(poly)
     np.testing.assert_array_equal(np.asarray(im.status), status)
     np.testing.assert_allclose(np.asarray(xm), np.asarray(xa), rtol=1e-5, atol=1e-5)
     # the elastic kernel with dense 9-column rows (no blocks declared) too
@@ -582,61 +577,31 @@ def test_pallas_kernel_equals_xla_path():
 
 
 def test_pallas_settings_are_checked():
-    with pytest.raises(ValueError, match="kernel must be"):
-        socp.F64.replace(kernel="cuda")
-    with pytest.raises(ValueError, match="kernel_lanes must be a power of two"):
-        socp.F64.replace(kernel_lanes=12)
-    with pytest.raises(ValueError, match="kernel_warps must be a power of two"):
-        socp.F64.replace(kernel_warps=3)
-    with pytest.raises(ValueError, match="kernel_elastic_lanes must be a power of two >= 1 or None"):
-        socp.F64.replace(kernel_elastic_lanes=6)
-    with pytest.raises(ValueError, match="kernel_elastic_warps must be a power of two >= 1 or None"):
-        socp.F64.replace(kernel_elastic_warps=0)
-    with pytest.raises(ValueError, match="kernel_lanes must be a power of two >= 1, got 8.0"):
-        socp.F64.replace(kernel_lanes=8.0)
-    with pytest.raises(ValueError, match="kernel_warps must be a power of two >= 1, got True"):
-        socp.F64.replace(kernel_warps=True)
-    lanes = socp.F64.replace(kernel_lanes=np.int64(4)).kernel_lanes  # numpy ints are ints
+    with pytest.raises(ValueError, match="kernel must be None or a Kernel"):
+        socp.F64.replace(kernel="pallas")
+    with pytest.raises(ValueError, match="Kernel.lanes must be a power of two"):
+        socp.Kernel(lanes=12)
+    with pytest.raises(ValueError, match="Kernel.warps must be a power of two"):
+        socp.Kernel(warps=3)
+    with pytest.raises(ValueError, match="Kernel.elastic_lanes must be a power of two >= 1 or None"):
+        socp.Kernel(elastic_lanes=6)
+    with pytest.raises(ValueError, match="Kernel.elastic_warps must be a power of two >= 1 or None"):
+        socp.Kernel(elastic_warps=0)
+    with pytest.raises(ValueError, match="Kernel.lanes must be a power of two >= 1, got 8.0"):
+        socp.Kernel(lanes=8.0)
+    with pytest.raises(ValueError, match="Kernel.warps must be a power of two >= 1, got True"):
+        socp.Kernel(warps=True)
+    lanes = socp.Kernel(lanes=np.int64(4)).lanes  # numpy ints are ints
     assert lanes == 4 and type(lanes) is int
-    # the elastic phase's tile: its own where set, else the main phase's; the XLA path without kernel_elastic
-    e = socp.elastic_run_settings(socp.F64.replace(kernel="pallas", kernel_elastic=True, kernel_elastic_lanes=1))
-    assert (e.kernel, e.kernel_lanes, e.kernel_warps) == ("pallas", 1, socp.F64.kernel_warps)
-    assert socp.elastic_run_settings(socp.F64.replace(kernel="pallas", kernel_elastic_lanes=1)).kernel == "xla"
-    with pytest.raises(ValueError, match=r"backtrack must hold step fractions in \(0, 1\)"):
-        socp.F64.replace(backtrack=(0.5, 1.0))
+    # the elastic phase's tile: its own where set, else the main phase's; the XLA path without Kernel.elastic
+    e = socp.elastic_run_settings(socp.F64.replace(kernel=socp.Kernel(elastic=True, elastic_lanes=1)))
+    assert (e.kernel.lanes, e.kernel.warps) == (1, socp.Kernel().warps)
+    assert socp.elastic_run_settings(socp.F64.replace(kernel=socp.Kernel(elastic_lanes=1))).kernel is None
     with pytest.raises(ValueError, match="compact_after must be None or an int >= 1"):
         socp.F64.replace(compact_after=0)
     # compact_after None: by the backend the solve is traced for; an int is kept
     assert (socp.compaction_start(socp.F64, "cpu"), socp.compaction_start(socp.F64, "gpu")) == (5, 3)
     assert socp.compaction_start(socp.F64.replace(compact_after=7), "gpu") == 7
-
-
-@pytest.mark.slow
-def test_cold_starts_agree():
-    """The main phase from CVXOPT's least-squares start (cold_start="lstsq") against the
-    default start at x_p on the 1264 reference problems: the same statuses, on converged
-    lanes the same objective (1e-6 relative, the Clarabel tolerance of
-    test_batch_matches_clarabel_f64) and x to 1e-4 (with dual_tol 1e-6, x near an SOC
-    boundary is pinned to ~1e-5 only), and on INFEASIBLE lanes the same elastic optimum
-    (J + rho/2 |A x - b|^2 within 1e-9 relative)."""
-    progs, _, _ = problems()
-    x0, i0 = solve64()(progs)
-    status = np.asarray(i0.status)
-    conv, infe = status == socp.Status.CONVERGED, np.flatnonzero(status == socp.Status.INFEASIBLE)
-    assert conv.sum() >= 1000 and len(infe) >= N_INFEASIBLE
-    x, info = jax.jit(lambda p: socp.solve_batch(p, DIMS, settings=S64.replace(cold_start="lstsq")))(progs)
-    np.testing.assert_array_equal(np.asarray(info.status), status)
-    np.testing.assert_allclose(np.asarray(x)[conv], np.asarray(x0)[conv], atol=1e-4)
-    for i in np.flatnonzero(conv):
-        q = lane(progs, i)
-        f0 = objective(q, np.asarray(x0[i]))
-        assert abs(objective(q, np.asarray(x[i])) - f0) <= 1e-6 * max(1.0, abs(f0)), (i, objective(q, np.asarray(x[i])), f0)
-    rho = S64.elastic_penalty
-    fe = lambda i, v: elastic_objective(lane(progs, i), np.asarray(v[i]), rho)  # noqa: E731
-    rel = [abs(fe(i, x) - fe(i, x0)) / abs(fe(i, x0)) for i in infe]
-    assert max(rel) <= 1e-9, np.sort(rel)[-5:]
-    with pytest.raises(ValueError, match="cold_start must be"):
-        socp.F64.replace(cold_start="zero")
 
 
 def test_float32():
@@ -704,33 +669,28 @@ def test_float32_elastic_phase_stops_at_its_dual_floor():
 
 
 @pytest.mark.slow
-def test_backtracking_on_second_order_cones_recovers_float32_lanes():
-    """SolverSettings.backtrack: a step rejected because it rounds onto a second-order
-    cone's boundary is retried shorter instead of stalling the lane. On the benchmark's
-    8192 float32 SOCPs (generated here; round-off differs between CPUs, so the thresholds
-    are counts with margin, not lanes): with it at most 0.5 % of the lanes end MAX_ITER
-    (0.05 % measured: 10x margin); at least 20 lanes converge only with it (63 measured:
-    3x margin), and each of those meets Clarabel's objective within 1e-4 (relative to the
-    size of its terms) with the cones met to 1e-4."""
+def test_float32_socp_lanes_converge_to_clarabel():
+    """Float32 on the benchmark's 8192 SOCPs (generated here; round-off differs between
+    CPUs, so the thresholds are counts with margin, not lanes). A step that rounds onto a
+    second-order cone's boundary is retried shorter (``ipm.BACKTRACK``) instead of stalling
+    the lane: at most 0.5 % of the lanes end MAX_ITER (0.05 % measured: 10x margin), and
+    256 converged lanes drawn at random meet Clarabel's objective within 1e-4 (relative to
+    the size of its terms) with the cones met to 1e-4."""
     keys = jax.random.split(jax.random.PRNGKey(0), 8192)
     progs = jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32))(keys)
     elim = jax.vmap(rp.wrench_elimination)(progs.A, progs.b)
-    assert S32.backtrack
-    run = lambda st: jax.jit(lambda pb: socp.solve_batch(pb, DIMS, elim=elim, settings=st, chunk=8))(progs)  # noqa: E731
-    x, info = run(S32)
-    _, off = run(S32.replace(backtrack=()))
-    status, status_off = np.asarray(info.status), np.asarray(off.status)
+    x, info = jax.jit(lambda pb: socp.solve_batch(pb, DIMS, elim=elim, settings=S32, chunk=8))(progs)
+    status = np.asarray(info.status)
     assert np.sum(status == socp.Status.MAX_ITER) <= 0.005 * len(keys), np.bincount(status)
-    rescued = np.flatnonzero((status == socp.Status.CONVERGED) & (status_off != socp.Status.CONVERGED))
-    assert len(rescued) >= 20, (np.bincount(status), np.bincount(status_off))
+    conv = np.flatnonzero(status == socp.Status.CONVERGED)
+    assert len(conv) >= 0.9 * len(keys)
     x = np.asarray(x, np.float64)
-    for i in rescued:
+    for i in np.random.default_rng(0).choice(conv, 256, replace=False):
         p = jax.tree.map(lambda a: np.asarray(a[i], np.float64), progs)
         xr, st = clarabel_solve(p, DIMS)
         assert st in ("Solved", "AlmostSolved"), (i, st)
         fr = objective(p, xr)
-        # relative to the size of its terms (as the solver's own gap test): on these lanes 0.5 f^T P f and
-        # q^T f (~ hundreds) nearly cancel
+        # relative to the size of its terms (as the solver's own gap test): 0.5 f^T P f and q^T f nearly cancel
         scale = max(1.0, abs(fr), 0.5 * xr @ p.P @ xr, abs(p.q @ xr))
         assert abs(objective(p, x[i]) - fr) <= 1e-4 * scale, (i, objective(p, x[i]), fr, scale)
         assert float(socp.cone_violation(p.h - p.G @ x[i], DIMS)) <= _VIOL_F32, i
@@ -767,8 +727,7 @@ def flight_problems():
     from helpers import offsets_at_max, paper_cfg, paper_setup
 
     from cooptele.sim import loop
-
-    from cooptele.allocation import flight_problems as fp
+    from cooptele.testing import flight_problems as fp
 
     out = []
     for over, n_samples, duration, every in (({}, 4, 3.0, 1), (_MODERATE, 2, None, 2)):

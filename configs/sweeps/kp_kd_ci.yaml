@@ -11,3 +11,6 @@ grid:
   gains.kd: {scale: [0.5, 2.0]}
 random:
   contacts.offsets: {disc: 0.10}
+timeseries:                  # downsampled time series: timeseries.parquet, one row per sample and kept step
+  every: 25
+  fields: [p, pos_err]

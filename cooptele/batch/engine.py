@@ -20,14 +20,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
+import yaml
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from cooptele.allocation.constraints import NAMES
 from cooptele.batch import store
 from cooptele.batch.spec import RANDOM_GAIN_PATHS, Disc, LogNormal, Normal, Sweep, Uniform
+from cooptele.batch.summary import summarize
+from cooptele.errors import ConfigError
+from cooptele.master import operator as op
 from cooptele.model.geometry import sample_offsets
 from cooptele.sim import build, loop
-
+from cooptele.sim import mission as ms
 
 _OPERATOR_STREAM = 1_000_003  # fold_in tag of the operator's keys (random axes use 0, 1, ...)
 
@@ -65,8 +69,6 @@ class Engine:
         self.offset_radius = jnp.asarray(
             [self._disc(c) * c.object.characteristic_size for c in self.sweep.configs], self.dtype)
         if self.sweep.spec.mode == "mission":
-            from cooptele.sim import mission as ms
-
             mps = [ms.mission_params(c, self.sweep.spec.time_limit, self.dtype) for c in self.sweep.configs]
             self.mission = _stack(mps)
             cast = lambda t: jax.tree.map(lambda x: jnp.asarray(x, self.dtype) if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else jnp.asarray(x), t)  # noqa: E731
@@ -112,9 +114,6 @@ class Engine:
 
     def _one_mission(self, model, params, sample, drawn, point, j):
         """The teleoperated mission: subject and operator noise from (seed, j) alone."""
-        from cooptele.master import operator as op
-        from cooptele.sim import mission as ms
-
         mp = jax.tree.map(lambda x: x[point], self.mission)
         pop = jax.tree.map(lambda x: x[point], self.population)
         k_op = jax.random.fold_in(jax.random.fold_in(jax.random.key(self.sweep.spec.seed), j), _OPERATOR_STREAM)
@@ -181,8 +180,6 @@ class Engine:
         """Refuse (one line, before any compute) a ``lanes`` whose working set does not fit a
         device. lax.map runs one ``lanes``-wide vmap at a time, so ``lanes``, not the chunk,
         sets the memory; the chunk only adds its inputs and per-sample results."""
-        from cooptele.config.load import ConfigError
-
         mem = compiled.memory_analysis()
         if mem is None:
             return
@@ -249,9 +246,7 @@ def frame(sweep: Sweep, g: np.ndarray, out) -> pd.DataFrame:
             cols[path if path.startswith("operator.") else f"random.{path}"] = x
     _metric_columns(cols, metrics, "")
     if sweep.spec.mode == "mission":
-        from cooptele.sim.mission import Outcome
-
-        cols["outcome"] = [Outcome(int(o)).name for o in np.asarray(metrics.outcome)]
+        cols["outcome"] = [ms.Outcome(int(o)).name for o in np.asarray(metrics.outcome)]
         cols["failed"] = ~np.asarray(metrics.completed)  # collided, diverged or not there in time
     else:
         cols["failed"] = np.asarray(metrics.diverged)
@@ -351,8 +346,6 @@ def _chunk_done(sweep: Sweep, out: Path, i: int, g: np.ndarray) -> bool:
 
 def merge(sweep: Sweep, out: Path) -> pd.DataFrame | None:
     """Concatenate all chunks (if all present) into results.parquet + summary."""
-    from cooptele.batch.summary import summarize
-
     parts, series = [], []
     for i, g in chunks(sweep, sweep.spec.chunk):
         if not _chunk_done(sweep, out, i, g):
@@ -372,8 +365,6 @@ def merge(sweep: Sweep, out: Path) -> pd.DataFrame | None:
     store.atomic_write_text(out / "summary.csv", summ.to_csv(index=False))
     store.atomic_write_text(out / "summary.json", summ.to_json(orient="records", indent=2))
     store.atomic_write_text(out / "versions.json", json.dumps(versions(), indent=2))
-    import yaml
-
     store.atomic_write_text(out / "base_config.yaml",
                             yaml.safe_dump(json.loads(sweep.base.model_dump_json()), sort_keys=False))
     store.atomic_write_text(out / "sweep.yaml", yaml.safe_dump(json.loads(sweep.spec.model_dump_json()), sort_keys=False))

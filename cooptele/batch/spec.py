@@ -30,9 +30,19 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from cooptele.config.load import ConfigError, _format, _set_dotted, load_config, validate
+from cooptele.sim.episode import SERIES_FIELDS
 
 # Random axes act on traced leaves of FlightParams, per sample (no rebuild).
 RANDOM_GAIN_PATHS = {"gains.epsilon": ("gains", "epsilon"), "gains.kp": ("gains", "kp"),
@@ -113,8 +123,6 @@ class TimeSeries(_Strict):
     @field_validator("fields")
     @classmethod
     def _known_fields(cls, fields):
-        from cooptele.sim.loop import SERIES_FIELDS
-
         for f in fields:
             if f not in SERIES_FIELDS:
                 raise ValueError(f"unknown field {f!r}; known: {', '.join(SERIES_FIELDS)}")
@@ -294,4 +302,28 @@ def load_sweep(path: str | Path, chunk: int | None = None, lanes: int | None = N
     return Sweep(spec, base_raw, path)
 
 
-__all__ = ["ConfigError", "Sweep", "SweepSpec", "load_sweep", "RANDOM_GAIN_PATHS", "_set_dotted"]
+# Grid point 1 of a study: every information and mechanics term of (21) off.
+FEEDBACK_OFF = {"centring": {"enabled": False}, "obstacle": {"enabled": False}, "tracking": {"enabled": False}}
+
+
+def study_sweep(config: str | Path, subjects: int, *, seed: int = 0, chunk: int = 64, lanes: int = 16,
+                time_limit: float | None = None, overrides: dict[str, Any] | None = None) -> Sweep:
+    """The with/without-feedback study as a mission sweep: ``subjects`` surrogate operators
+    (draws), each at grid point 0 (the scenario's feedback) and point 1 (feedback off),
+    contact offsets within the scenario's ``contacts.offset_fraction``."""
+    path = Path(config)
+    load_config(path)  # the scenario itself must be valid
+    base_raw = yaml.safe_load(path.read_text()) or {}
+    base = validate(base_raw, overrides)
+    body = {"base": str(path.resolve()), "overrides": dict(overrides or {}), "samples": subjects, "seed": seed,
+            "chunk": chunk, "lanes": lanes, "name": "study", "mode": "mission", "time_limit": time_limit,
+            "grid": {"feedback": [{}, FEEDBACK_OFF]},
+            "random": {"contacts.offsets": {"disc": base.contacts.offset_fraction}}}
+    try:
+        spec = SweepSpec.model_validate(body)
+    except ValidationError as err:
+        raise ConfigError(_format(err)) from None
+    return Sweep(spec, base_raw, None)
+
+
+__all__ = ["ConfigError", "Sweep", "SweepSpec", "load_sweep", "study_sweep", "RANDOM_GAIN_PATHS", "_set_dotted"]

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cooptele.errors import ConfigError
 from cooptele.fileio import atomic_write_text
 
 MANIFEST = "sweep.json"
@@ -51,8 +52,6 @@ def read_chunk(out: Path, index: int, expect: np.ndarray, kind: str = "chunks") 
 
 def check_manifest(out: Path, manifest: dict) -> None:
     """Create the manifest, or refuse an output folder that holds a different sweep."""
-    from cooptele.config.load import ConfigError
-
     path = out / MANIFEST
     if path.is_file():
         try:

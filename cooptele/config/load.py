@@ -9,10 +9,8 @@ import yaml
 from pydantic import ValidationError
 
 from cooptele.config.schema import ScenarioConfig
-
-
-class ConfigError(ValueError):
-    """A scenario that cannot be flown; ``str()`` is one line per problem, each naming its key."""
+from cooptele.errors import ConfigError
+from cooptele.model.geometry import check_grasp
 
 
 def _format(err: ValidationError) -> str:
@@ -67,9 +65,7 @@ def validate(raw: dict, overrides: dict[str, Any] | None = None) -> ScenarioConf
         cfg = ScenarioConfig.model_validate(raw)
     except ValidationError as err:
         raise ConfigError(_format(err)) from None
-    from cooptele.model.geometry import check_grasp  # geometry needs the validated numbers
-
-    check_grasp(cfg)
+    check_grasp(cfg)  # the layout needs the validated numbers
     return cfg
 
 

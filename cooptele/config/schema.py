@@ -12,7 +12,14 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from cooptele.config.master_schema import EnvironmentConfig, FeedbackConfig, MasterConfig, OperatorConfig
+from cooptele.allocation import SOLVERS
+from cooptele.config.master_schema import (
+    EnvironmentConfig,
+    FeedbackConfig,
+    MasterConfig,
+    OperatorConfig,
+)
+from cooptele.model import shapes
 
 Vec3 = tuple[float, float, float]
 Vec6 = tuple[float, float, float, float, float, float]
@@ -25,7 +32,7 @@ class _Strict(BaseModel):
 class ObjectConfig(_Strict):
     """The grasped object (the paper's barrel)."""
 
-    shape: Literal["cylinder", "box", "sphere"] = "cylinder"
+    shape: str = Field("cylinder", description="a registered shape (cooptele.model.shapes): cylinder, box, sphere, ...")
     size: tuple[float, ...] = Field(
         (0.12, 0.30),
         description="m; cylinder: (radius, height); box: (x, y, z) full lengths; sphere: (radius,)",
@@ -37,9 +44,11 @@ class ObjectConfig(_Strict):
 
     @model_validator(mode="after")
     def _size(self):
-        want = {"cylinder": 2, "box": 3, "sphere": 1}[self.shape]
-        if len(self.size) != want:
-            raise ValueError(f"size: a {self.shape} takes {want} numbers, got {len(self.size)}")
+        if self.shape not in shapes.SHAPES:
+            raise ValueError(f"shape: unknown shape {self.shape!r}; known: {', '.join(sorted(shapes.SHAPES))}")
+        shape = shapes.SHAPES[self.shape]
+        if len(self.size) != shape.n_size:
+            raise ValueError(f"size: a {self.shape} takes {shape.n_size} numbers {shape.size_doc}, got {len(self.size)}")
         if any(s <= 0 for s in self.size):
             raise ValueError("size: every dimension must be > 0")
         if self.inertia is not None:
@@ -51,11 +60,7 @@ class ObjectConfig(_Strict):
     @property
     def characteristic_size(self) -> float:
         """m; the largest extent, the reference for contact uncertainty."""
-        if self.shape == "cylinder":
-            return max(2 * self.size[0], self.size[1])
-        if self.shape == "sphere":
-            return 2 * self.size[0]
-        return max(self.size)
+        return float(shapes.SHAPES[self.shape].characteristic_size(self.size))
 
 
 class VehicleConfig(_Strict):
@@ -150,9 +155,16 @@ class GainsConfig(_Strict):
 
 
 class AllocationConfig(_Strict):
-    solver: Literal["closed_form", "ipm"] = Field(
-        "closed_form", description="closed_form: (15) under (14) only; ipm: full program (16)"
+    solver: str = Field(
+        "closed_form", description="a registered allocator (cooptele.allocation.SOLVERS): closed_form: (15) "
+        "under (14) only; ipm: the full program (16)"
     )
+
+    @model_validator(mode="after")
+    def _known(self):
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver: unknown allocator {self.solver!r}; known: {', '.join(sorted(SOLVERS))}")
+        return self
 
 
 class RatesConfig(_Strict):

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 
 from cooptele import so3
 from cooptele.model.params import GRAVITY, Gains, TeamModel
-from cooptele.sim.state import ObjectAccel, TeamState
+from cooptele.model.state import ObjectAccel, TeamState
 from cooptele.struct import pytree_dataclass
 
 

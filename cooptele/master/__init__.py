@@ -5,14 +5,12 @@ from cooptele.master.device import DeviceState as DeviceState
 from cooptele.master.device import ProbeState as ProbeState
 from cooptele.master.device import device_init as device_init
 from cooptele.master.device import device_step as device_step
-from cooptele.master.device import omega3_params as omega3_params
 from cooptele.master.device import probe_of as probe_of
 from cooptele.master.device import reference_pose as reference_pose
 from cooptele.master.device import reference_rate as reference_rate
 from cooptele.master.device import reference_twist as reference_twist
 from cooptele.master.feedback import FeedbackParams as FeedbackParams
 from cooptele.master.feedback import FeedbackTerms as FeedbackTerms
-from cooptele.master.feedback import default_feedback_params as default_feedback_params
 from cooptele.master.feedback import feedback_force as feedback_force
 from cooptele.master.operator import Observation as Observation
 from cooptele.master.operator import OperatorParams as OperatorParams

@@ -59,16 +59,6 @@ class DeviceParams:
     velocity_scale: jax.Array
 
 
-def omega3_params(**overrides) -> DeviceParams:
-    """Default :class:`DeviceParams` of a Force Dimension omega.3; keywords override fields.
-
-    The numbers live once, in ``cooptele.config.master_schema.MasterConfig`` (with
-    their datasheet sources)."""
-    from cooptele.config.master_schema import MasterConfig
-
-    return MasterConfig().to_params().replace(**{k: jnp.asarray(v, dtype=float) for k, v in overrides.items()})
-
-
 @pytree_dataclass
 class ProbeState:
     """What the hand feels of the device: the probe's position and velocity.

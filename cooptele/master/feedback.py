@@ -73,15 +73,6 @@ class FeedbackParams:
     tracking_sign: jax.Array
 
 
-def default_feedback_params(**overrides) -> FeedbackParams:
-    """Default :class:`FeedbackParams` (all terms on); keywords override fields.
-
-    The numbers live once, in ``cooptele.config.master_schema.FeedbackConfig``."""
-    from cooptele.config.master_schema import FeedbackConfig
-
-    return FeedbackConfig().to_params().replace(**{k: jnp.asarray(v, dtype=float) for k, v in overrides.items()})
-
-
 @pytree_dataclass
 class FeedbackTerms:
     """The three terms of (21), their sum and the saturated command (all (3,), N).

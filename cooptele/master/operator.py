@@ -273,13 +273,6 @@ def mean_subject(pop: OperatorPopulation, route: int | None = None) -> OperatorP
     return _subject(pop, values, mean(pop.margin), jnp.asarray(r, jnp.int32))
 
 
-def default_population(env: Environment, **overrides) -> OperatorPopulation:
-    """Population with the defaults of :mod:`cooptele.config.master_schema`."""
-    from cooptele.config.master_schema import OperatorConfig
-
-    return OperatorConfig(**overrides).to_params(env)
-
-
 # --------------------------------------------------------------------------- operator
 
 

@@ -18,6 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from cooptele import so3
+from cooptele.model import shapes
+from cooptele.errors import ConfigError
 from cooptele.struct import pytree_dataclass
 
 
@@ -47,24 +49,7 @@ class Grasp:
 
 def surface_point(shape: str, size, azimuth, height):
     """Point and outward normal on the object surface at (azimuth rad, height m)."""
-    c, s = jnp.cos(azimuth), jnp.sin(azimuth)
-    if shape == "cylinder":
-        rad = size[0]
-        return jnp.stack([rad * c, rad * s, height]), jnp.stack([c, s, 0.0 * c])
-    if shape == "sphere":
-        rad = size[0]
-        rho = jnp.sqrt(jnp.maximum(rad**2 - height**2, 1e-12))
-        p = jnp.stack([rho * c, rho * s, height])
-        return p, p / rad
-    if shape == "box":
-        a, b = size[0] / 2, size[1] / 2
-        tx = a / jnp.maximum(jnp.abs(c), 1e-9)
-        ty = b / jnp.maximum(jnp.abs(s), 1e-9)
-        on_x = tx <= ty
-        t = jnp.where(on_x, tx, ty)
-        n = jnp.where(on_x, jnp.stack([jnp.sign(c), 0.0, 0.0]), jnp.stack([0.0, jnp.sign(s), 0.0]))
-        return jnp.stack([t * c, t * s, height]), n
-    raise ValueError(f"unknown shape {shape!r}")
+    return shapes.get(shape).surface(size, azimuth, height)
 
 
 def contact_frame(normal):
@@ -80,10 +65,11 @@ def contact_frame(normal):
 def _one_contact(shape, size, azimuth, height, offset):
     """Shift (azimuth, height) by an on-surface offset (arc m, vertical m).
 
-    On a box face the shift is an exact translation in the face plane; on the
-    cylinder the arc is exact; on the sphere it is first order in the offset.
+    On a flat face (a box's) the shift is an exact translation in the face plane;
+    elsewhere it maps through the surface parametrisation (exact along a cylinder's
+    arc, first order in the offset on a sphere).
     """
-    if shape == "box":
+    if shapes.get(shape).planar_offsets:
         p, n = surface_point(shape, size, azimuth, height)
         t = contact_frame(n)[:, 1]
         return p + offset[0] * t + offset[1] * jnp.array([0.0, 0.0, 1.0]), n
@@ -158,15 +144,12 @@ def sample_offsets(key, n: int, max_offset):
 
 
 def half_height(cfg) -> float:
-    o = cfg.object
-    return {"cylinder": lambda: o.size[1] / 2, "box": lambda: o.size[2] / 2, "sphere": lambda: o.size[0]}[o.shape]()
+    return shapes.get(cfg.object.shape).half_height(cfg.object.size)
 
 
 def check_grasp(cfg) -> None:
     """Refuse a layout that cannot be flown: rank(G) < 6, contacts off the surface,
     vehicles whose rotor discs overlap. Raises ConfigError naming the key."""
-    from cooptele.config.load import ConfigError
-
     az, h = layout(cfg)
     hh = half_height(cfg)
     limit = 0.95 * hh

@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from cooptele import so3
+from cooptele.model import shapes
 from cooptele.model.geometry import Grasp
 
 # Rotor k sits at angle k*90 deg on the '+' frame; spin signs give the drag moment sign.
@@ -30,15 +31,7 @@ def object_inertia(cfg) -> np.ndarray:
     o = cfg.object
     if o.inertia is not None:
         return np.asarray(o.inertia, float)
-    m = o.mass
-    if o.shape == "cylinder":
-        r, h = o.size
-        return np.array([m * (3 * r * r + h * h) / 12, m * (3 * r * r + h * h) / 12, m * r * r / 2])
-    if o.shape == "sphere":
-        r = o.size[0]
-        return np.full(3, 0.4 * m * r * r)
-    a, b, c = o.size
-    return np.array([m * (b * b + c * c), m * (a * a + c * c), m * (a * a + b * b)]) / 12
+    return np.asarray(shapes.get(o.shape).inertia(o.mass, o.size), float)
 
 
 def mixer_matrix(arm_length: float, c_tau: float) -> np.ndarray:
@@ -53,14 +46,8 @@ def _v(a) -> str:
 
 
 def _object_geom(cfg) -> str:
-    o = cfg.object
-    if o.shape == "cylinder":
-        size = f"{o.size[0]} {o.size[1] / 2}"
-    elif o.shape == "sphere":
-        size = f"{o.size[0]}"
-    else:
-        size = _v(np.asarray(o.size) / 2)
-    return f'<geom name="object" type="{o.shape}" size="{size}" mass="0" rgba="0.55 0.35 0.2 1"/>'
+    kind, size = shapes.get(cfg.object.shape).geom(cfg.object.size)
+    return f'<geom name="object" type="{kind}" size="{size}" mass="0" rgba="0.55 0.35 0.2 1"/>'
 
 
 def build_mjcf(cfg, grasp: Grasp, grasp_nominal: Grasp | None = None) -> str:

@@ -11,14 +11,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cooptele.allocation.constraints import NAMES, UNITS  # noqa: E402
+from cooptele.model.geometry import grasp_from_config  # noqa: E402
 
 BOX = dict(center=(-2.0, 0.0, 0.0), size=(3.0, 6.0, 3.0))  # the paper's Sec. IV obstacle
 
 
 def team_radius(cfg) -> float:
     """m, circumscribed radius of the team about the object CoM (the paper's r)."""
-    from cooptele.model.geometry import grasp_from_config
-
     r = np.asarray(grasp_from_config(cfg, offsets=np.zeros((cfg.vehicles.count, 2))).r)
     return float(np.max(np.linalg.norm(r, axis=1)) + cfg.vehicles.arm_length + cfg.vehicles.rotor_radius)
 

@@ -7,10 +7,6 @@ from cooptele.scenario.collision import clearance as clearance
 from cooptele.scenario.collision import collided as collided
 from cooptele.scenario.collision import ground_sdf as ground_sdf
 from cooptele.scenario.collision import line_of_sight as line_of_sight
-from cooptele.scenario.collision import paper_environment as paper_environment
 from cooptele.scenario.collision import rigid_points as rigid_points
 from cooptele.scenario.collision import rotor_spheres as rotor_spheres
 from cooptele.scenario.collision import segment_spheres as segment_spheres
-from cooptele.scenario.collision import sphere_cover_box as sphere_cover_box
-from cooptele.scenario.collision import sphere_cover_cylinder as sphere_cover_cylinder
-from cooptele.scenario.collision import sphere_cover_sphere as sphere_cover_sphere

@@ -51,16 +51,6 @@ class Environment:
     temperature: jax.Array
 
 
-def paper_environment(**overrides) -> Environment:
-    """Sec. IV scenario: box 3x6x3 m at (-2,0,0), ground z=-1, start 0, target (-7,0,0).
-
-    The numbers live once, in ``cooptele.config.master_schema.EnvironmentConfig``;
-    keywords override fields."""
-    from cooptele.config.master_schema import EnvironmentConfig
-
-    return EnvironmentConfig().to_params().replace(**{k: jnp.asarray(v, dtype=float) for k, v in overrides.items()})
-
-
 @pytree_dataclass
 class Clearance:
     """Nearest team-obstacle pair and its smooth counterpart.
@@ -193,98 +183,6 @@ def line_of_sight(eye: jax.Array, points: jax.Array, env: Environment) -> jax.Ar
 
 
 # --------------------------------------------------------------------------- sphere covers
-
-
-def sphere_cover_sphere(radius: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """A sphere of ``radius`` covered exactly by itself: centres (1, 3), radii (1,)."""
-    r = jnp.asarray(radius, dtype=float)
-    return jnp.zeros((1, 3), r.dtype), r[None]
-
-
-def _max_corner_distance(centre: jax.Array, corners: jax.Array) -> jax.Array:
-    """Largest distance () from ``centre`` (3,) to ``corners`` (4, 3)."""
-    return jnp.max(safe_norm(corners - centre))
-
-
-def sphere_cover_cylinder(
-    radius: jax.Array, height: jax.Array, n_theta: int = 8, n_z: int = 3, n_r: int = 1
-) -> tuple[jax.Array, jax.Array]:
-    """Cover of a cylinder's surface (axis = body z, centred at the origin).
-
-    The lateral surface is cut into ``n_theta x n_z`` patches and each cap into
-    ``n_r x n_theta`` annular sectors; each patch gets a sphere centred on the surface
-    at its mid-parameter with the radius reaching its farthest corner (so every
-    surface point is covered). Returns centres (N, 3) and radii (N,), m,
-    ``N = n_theta (n_z + 2 n_r)``.
-    """
-    R = jnp.asarray(radius, dtype=float)
-    H = jnp.asarray(height, dtype=float)
-    dth = 2.0 * jnp.pi / n_theta
-    th = (jnp.arange(n_theta) + 0.5) * dth  # (n_theta,)
-
-    def on_circle(r, t, z):
-        return jnp.stack([r * jnp.cos(t), r * jnp.sin(t), z], axis=-1)
-
-    # Lateral patches.
-    dz = H / n_z
-    zc = -0.5 * H + (jnp.arange(n_z) + 0.5) * dz
-    T, Z = jnp.meshgrid(th, zc, indexing="ij")
-    lat_c = on_circle(R, T, Z).reshape(-1, 3)
-    lat_corners = jnp.stack(
-        [
-            on_circle(R, T + sa * 0.5 * dth, Z + sz * 0.5 * dz).reshape(-1, 3)
-            for sa in (-1.0, 1.0)
-            for sz in (-1.0, 1.0)
-        ],
-        axis=1,
-    )  # (n, 4, 3)
-    lat_r = jax.vmap(_max_corner_distance)(lat_c, lat_corners)
-
-    # Cap sectors (top and bottom).
-    dr = R / n_r
-    rc = (jnp.arange(n_r) + 0.5) * dr
-    Rr, Tt = jnp.meshgrid(rc, th, indexing="ij")
-    caps_c, caps_r = [], []
-    for zcap in (0.5 * H, -0.5 * H):
-        c = on_circle(Rr, Tt, jnp.full_like(Rr, zcap)).reshape(-1, 3)
-        corners = jnp.stack(
-            [
-                on_circle(Rr + sr * 0.5 * dr, Tt + sa * 0.5 * dth, jnp.full_like(Rr, zcap)).reshape(
-                    -1, 3
-                )
-                for sr in (-1.0, 1.0)
-                for sa in (-1.0, 1.0)
-            ],
-            axis=1,
-        )
-        caps_c.append(c)
-        caps_r.append(jax.vmap(_max_corner_distance)(c, corners))
-    centres = jnp.concatenate([lat_c] + caps_c, axis=0)
-    radii = jnp.concatenate([lat_r] + caps_r, axis=0)
-    return centres, radii
-
-
-def sphere_cover_box(half: jax.Array, n: int = 2) -> tuple[jax.Array, jax.Array]:
-    """Cover of a box's surface (half extents ``half`` (3,), centred at the origin).
-
-    Each face is cut into ``n x n`` rectangles, each covered by the sphere through its
-    corners centred at its middle. Returns centres (6 n^2, 3) and radii (6 n^2,), m.
-    """
-    h = jnp.asarray(half, dtype=float)
-    u = -1.0 + (2.0 * jnp.arange(n) + 1.0) / n  # patch centres in [-1, 1]
-    centres, radii = [], []
-    for k in range(3):
-        i, j = [a for a in range(3) if a != k]
-        U, V = jnp.meshgrid(u, u, indexing="ij")
-        for side in (-1.0, 1.0):
-            c = jnp.zeros((n * n, 3), h.dtype)
-            c = c.at[:, i].set((U * h[i]).reshape(-1))
-            c = c.at[:, j].set((V * h[j]).reshape(-1))
-            c = c.at[:, k].set(side * h[k])
-            centres.append(c)
-            r = jnp.sqrt((h[i] / n) ** 2 + (h[j] / n) ** 2)
-            radii.append(jnp.full((n * n,), r))
-    return jnp.concatenate(centres, axis=0), jnp.concatenate(radii, axis=0)
 
 
 def segment_spheres(

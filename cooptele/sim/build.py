@@ -9,12 +9,12 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
+from cooptele._engine import mjx
 from cooptele.model import geometry, mjcf
 from cooptele.model.params import FlightParams, flight_params
 from cooptele.sim import reference
-from cooptele.sim.loop import Sample, tool_body_ids
+from cooptele.sim.plant import Sample, tool_body_ids
 
 
 @dataclasses.dataclass(frozen=True)

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from cooptele.allocation.constraints import NAMES, UNITS
+from cooptele.allocation.constraints import COUNT, NAMES, UNITS
 from cooptele.struct import pytree_dataclass
 
 VIOLATION_TOL = 1e-3  # N or N m: a margin chi above this counts as violated
@@ -22,8 +23,8 @@ class Accumulator:
     sum_pos_err_sq: jax.Array  # sum |x_tilde|^2 (m^2)
     max_pos_err: jax.Array
     max_att_err: jax.Array  # rad
-    violations: jax.Array  # (8,) control steps where any vehicle violates chi_j
-    worst_margin: jax.Array  # (8,) max over time and vehicles of chi_j
+    violations: jax.Array  # (C,) control steps where any vehicle violates chi_j (C constraints of the table)
+    worst_margin: jax.Array  # (C,) max over time and vehicles of chi_j
     sum_violation_sq: jax.Array  # sum over steps of sum relu(chi)^2, smooth penalty
     saturated_rotors: jax.Array  # rotor-steps clipped at a thrust limit
     saturated_steps: jax.Array
@@ -37,14 +38,15 @@ def init(dtype) -> Accumulator:
     i = jnp.zeros((), jnp.int32)
     return Accumulator(
         steps=i, sum_pos_err=z, sum_pos_err_sq=z, max_pos_err=z, max_att_err=z,
-        violations=jnp.zeros((8,), jnp.int32), worst_margin=jnp.full((8,), -jnp.inf, dtype),
+        violations=jnp.zeros((COUNT,), jnp.int32), worst_margin=jnp.full((COUNT,), -jnp.inf, dtype),
         sum_violation_sq=z, saturated_rotors=i, saturated_steps=i, max_rotor_thrust=z,
         alloc_not_converged=i, diverged_step=jnp.asarray(-1, jnp.int32),
     )
 
 
-def update(acc: Accumulator, ok, k, pos_err, att_err, chi, n_sat, rotor_max, alloc_bad) -> Accumulator:
-    """Fold one control step in; a step after divergence changes nothing but diverged_step."""
+def update(acc: Accumulator, ok, k, pos_err, att_err, chi, n_sat, rotor_max, alloc_bad, diverge) -> Accumulator:
+    """Fold control step k in where ``ok`` (the sample flies and is healthy); ``diverge``
+    marks the step at which it diverged."""
     okf = ok.astype(pos_err.dtype)
     oki = ok.astype(jnp.int32)
     viol = jnp.any(chi > VIOLATION_TOL, axis=0)
@@ -61,7 +63,7 @@ def update(acc: Accumulator, ok, k, pos_err, att_err, chi, n_sat, rotor_max, all
         saturated_steps=acc.saturated_steps + oki * (n_sat > 0).astype(jnp.int32),
         max_rotor_thrust=jnp.where(ok, jnp.maximum(acc.max_rotor_thrust, rotor_max), acc.max_rotor_thrust),
         alloc_not_converged=acc.alloc_not_converged + oki * alloc_bad.astype(jnp.int32),
-        diverged_step=jnp.where((acc.diverged_step < 0) & ~ok, k.astype(jnp.int32), acc.diverged_step),
+        diverged_step=jnp.where((acc.diverged_step < 0) & diverge, k.astype(jnp.int32), acc.diverged_step),
     )
     return new
 
@@ -74,8 +76,8 @@ class Metrics:
     tracking_performance_m: jax.Array  # (1/t_f) int |x_tilde| dt
     rms_position_error_m: jax.Array
     max_attitude_error_deg: jax.Array
-    violation_fraction: jax.Array  # (8,), order constraints.NAMES
-    worst_margin: jax.Array  # (8,), N or N m; > 0 means violated somewhere
+    violation_fraction: jax.Array  # (C,), order constraints.NAMES
+    worst_margin: jax.Array  # (C,), N or N m (constraints.UNITS); > 0 means violated somewhere
     saturation_count: jax.Array  # rotor commands clipped
     saturation_fraction: jax.Array  # control steps with any clip
     max_rotor_thrust_N: jax.Array
@@ -111,8 +113,6 @@ def finalize(acc: Accumulator, t_control: float) -> Metrics:
 
 def to_dict(m: Metrics) -> dict:
     """Plain, named-with-units dict of a single flight's metrics (for metrics.json)."""
-    import numpy as np
-
     out = {}
     for k, v in m.__dict__.items():
         v = np.asarray(v)

@@ -1,21 +1,17 @@
 """The teleoperated mission of Sec. IV for ONE sample: operator -> haptic device ->
 reference -> team, with haptic feedback, obstacle clearance and mission outcome.
 
-Two rates inside one ``lax.scan`` over control periods (``jax.checkpoint`` per period):
-
-* every physics step ``dt`` (1 kHz, the paper's haptic loop), on the MJX state of
-  that step: the team's sphere cover is posed, the camera renders it, the operator
-  acts on the probe, the clearance to the box and the ground is taken, the feedback
-  (21)-(26) is computed and the device (7) is stepped; then ``mjx.step``;
-* every ``control_every`` steps: :func:`cooptele.sim.loop.control` with the pose
-  reference ``x_d`` (the device's integrated, scaled probe position), ``v_d = k x_m``
-  and zero orientation, held (zero-order) over the period; margins chi on the applied
-  force as in :func:`cooptele.sim.loop.control_period`.
+The mission is the episode of :mod:`cooptele.sim.episode` with the
+:class:`OperatorSource` as its reference source: at every physics tick (1 kHz, the
+paper's haptic loop) the operator acts on the haptic device and the feedback (21)-(26)
+is computed on the true state of that tick; every control period the device's
+integrated, scaled probe position is the team's pose reference x_d, with v_d = k x_m
+and zero orientation.
 
 A sample ends (its whole state frozen with ``jnp.where``; the batch goes on) when
 any team sphere touches an obstacle (``d <= 0``: FAILED, with time, part, obstacle and
 place), when the object CoM comes within ``completion_radius`` of the target
-(COMPLETED, ``t_f``), or when it diverges (as in the scripted loop). What is still
+(COMPLETED, ``t_f``), or when it diverges (as in the scripted flight). What is still
 flying at the time limit (``periods`` control periods) is INCOMPLETE.
 
 Feedback on/off is the traced weights of :class:`FeedbackParams`, so one ``vmap``
@@ -26,27 +22,28 @@ holds both arms of a study. Written for one sample: batch with
 from __future__ import annotations
 
 import enum
+import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from mujoco import mjx
 
 from cooptele import so3
-from cooptele.allocation import constraints
-from cooptele.allocation.problem import Status
+from cooptele._engine import mjx
 from cooptele.control import pose
 from cooptele.master import device as dv
 from cooptele.master import feedback as fb
 from cooptele.master import operator as op
+from cooptele.model import shapes
 from cooptele.model.geometry import Grasp
 from cooptele.model.mjcf import ROTOR_ANGLES
 from cooptele.model.params import FlightParams
+from cooptele.model.state import TeamState
 from cooptele.scenario import collision as co
-from cooptele.sim import loop
+from cooptele.sim import episode
 from cooptele.sim import metrics as mx
-from cooptele.sim.loop import Sample, StepLog
-from cooptele.sim.state import TeamState, object_accel, observe
+from cooptele.sim.episode import Carry, Episode, StepLog, select
+from cooptele.sim.plant import Sample
 from cooptele.struct import pytree_dataclass, static_field
 
 ROTOR_HUB_Z = 0.02  # m, rotor discs sit 2 cm above the arms (cooptele.model.mjcf)
@@ -97,12 +94,7 @@ class MissionParams:
 
 def object_cover(cfg):
     """(centres (P, 3), radii (P,)) covering the object's surface, object frame."""
-    o = cfg.object
-    if o.shape == "cylinder":
-        return co.sphere_cover_cylinder(o.size[0], o.size[1])
-    if o.shape == "box":
-        return co.sphere_cover_box(np.asarray(o.size) / 2)
-    return co.sphere_cover_sphere(o.size[0])
+    return shapes.get(cfg.object.shape).cover(cfg.object.size)
 
 
 def vehicle_cover(cfg):
@@ -135,8 +127,6 @@ def obstacle_names(cfg) -> list[str]:
 
 def mission_params(cfg, time_limit: float | None = None, dtype=None) -> MissionParams:
     """MissionParams of a validated config; ``time_limit`` s defaults to ``flight.duration``."""
-    import math
-
     dtype = dtype or (jnp.float64 if cfg.precision == "float64" else jnp.float32)
     cast = lambda tree: jax.tree.map(lambda x: jnp.asarray(x, dtype), tree)  # noqa: E731
     oc, orad = object_cover(cfg)
@@ -277,16 +267,18 @@ def _acc_init(dtype, dist0) -> MissionAcc:
 
 
 @pytree_dataclass
-class MissionCarry:
-    """Named scan carry of one control period."""
+class MissionState:
+    """The operator source's state, carried by the episode.
 
-    data: mjx.Data
-    f_prev: jax.Array  # (n, 3) world, last allocation
-    flight: mx.Accumulator  # control-rate flight metrics (tracking error vs x_d, chi, ...)
+    Attributes:
+      dev: DeviceState of the haptic device (7).
+      op: OperatorState of the surrogate operator.
+      mis: MissionAcc, the mission's outcome and 1 kHz integrals.
+    """
+
     dev: dv.DeviceState
     op: op.OperatorState
     mis: MissionAcc
-    active: jax.Array  # bool: still flying (not completed, collided, diverged)
 
 
 @pytree_dataclass
@@ -356,150 +348,107 @@ class MissionMetrics:
     loss_distance: jax.Array  # (1/T) int |p - target| dt, m
 
 
-# --------------------------------------------------------------------------- one tick
+# --------------------------------------------------------------------------- the source
 
 
-def _select(keep_new, new, old):
-    """``jnp.where(keep_new, new, old)`` leaf by leaf (PRNG keys always advance)."""
+@pytree_dataclass
+class OperatorSource:
+    """The reference source of the teleoperated mission (see :mod:`cooptele.sim.episode`):
+    a surrogate operator on the haptic device; x_d is the device's integrated, scaled probe
+    position, v_d = k x_m, orientation zero.
 
-    def sel(a, b):
-        if jax.dtypes.issubdtype(a.dtype, jax.dtypes.prng_key):
-            return a
-        return jnp.where(keep_new, a, b)
+    Every physics tick (1 kHz, the paper's haptic loop), on the true state of that tick:
+    the team's sphere cover is posed, the camera renders it, the operator acts on the
+    probe, the clearance to the box and the ground is taken, the feedback (21)-(26) is
+    computed and the device (7) is stepped; a sphere touching an obstacle ends the sample
+    (COLLIDED), the object CoM within ``completion_radius`` of the target too (COMPLETED).
 
-    return jax.tree.map(sel, new, old)
-
-
-def _tick(params: FlightParams, mp: MissionParams, subject, grasp, rigid, carry: MissionCarry,
-          d: mjx.Data, tick, model):
-    """One 1 kHz tick on MJX state ``d``: master side, events, then one physics step.
-
-    Returns (data', dev', op', mis', active', HapticLog of this tick).
+    Attributes:
+      mp: MissionParams.
+      subject: OperatorParams of this sample's operator.
+      grasp: the true Grasp (the team cover's vehicle joints).
+      rigid_c, rigid_r: object-frame sphere cover of the object and tool rods (true grasp).
+      dt: static, the physics (haptic) step, s.
+      control_every: static, physics steps per control period.
     """
-    dt = params.dt
-    env, dev = mp.env, mp.device
-    s = observe(d.qpos, d.qvel, grasp.neutral)
-    centres, radii, vels, joints = team_spheres(mp, grasp, rigid[0], rigid[1], s)
-    obs = op.camera_view(env, s.p, joints)
-    ds = carry.dev
-    os_, f_h = op.operator_step(subject, carry.op, obs, dv.probe_of(ds), dt)
-    c = co.clearance(centres, radii, vels, env)
-    v_d = dv.reference_rate(dev, ds)
-    terms = fb.feedback_force(mp.feedback, ds.x_m, ds.v_m, c.d, c.n_o, c.v, ds.x_d, v_d, s.p, s.v,
-                              dev.force_limit)  # fmt: skip
-    ds_new = dv.device_step(dev, ds, f_h, terms.f_c, dt)
 
-    a = carry.mis
-    t = tick.astype(radii.dtype) * dt
-    dist = so3.safe_norm(s.p - env.target, 1e-12)
-    active = carry.active
-    hit = active & (c.d <= 0.0)
-    done = active & ~hit & (dist < env.completion_radius)
-    still = active & ~hit & ~done
-    stf = still.astype(radii.dtype)
-    T = env.temperature
-    nan3 = jnp.full((3,), jnp.nan, radii.dtype)
-    mis = a.replace(
-        ticks=a.ticks + still.astype(jnp.int32),
-        completed=a.completed | done,
-        collided=a.collided | hit,
-        t_f=jnp.where(done, t, a.t_f),
-        t_collision=jnp.where(hit, t, a.t_collision),
-        collision_point=jnp.where(hit, centres[c.index], a.collision_point),
-        collision_com=jnp.where(hit, s.p, jnp.where(a.collided, a.collision_com, nan3)),
-        collision_part=jnp.where(hit, c.index.astype(jnp.int32), a.collision_part),
-        collision_obstacle=jnp.where(hit, c.obstacle.astype(jnp.int32), a.collision_obstacle),
-        min_clearance=jnp.where(active, jnp.minimum(a.min_clearance, c.d), a.min_clearance),
-        lse_clearance=jnp.where(active, jnp.logaddexp(a.lse_clearance, -c.d_soft / T), a.lse_clearance),
-        clearance_penalty=a.clearance_penalty + stf * dt * jax.nn.relu(mp.clearance_margin - c.d_soft) ** 2,
-        effort_sq=a.effort_sq + stf * dt * jnp.sum(f_h**2),
-        effort_abs=a.effort_abs + stf * dt * so3.safe_norm(f_h, 1e-12),
-        feedback_abs=a.feedback_abs + stf * dt * so3.safe_norm(terms.f_c, 1e-12),
-        feedback_max=jnp.where(still, jnp.maximum(a.feedback_max, so3.safe_norm(terms.f_c, 1e-12)), a.feedback_max),
-        obstacle_max=jnp.where(
-            still, jnp.maximum(a.obstacle_max, mp.feedback.w_obstacle * so3.safe_norm(terms.f_o, 1e-12)),
-            a.obstacle_max),
-        dist_int=a.dist_int + stf * dt * dist,
-        min_dist=jnp.where(active, jnp.minimum(a.min_dist, dist), a.min_dist),
-        dist=jnp.where(active, dist, a.dist),
-    )  # fmt: skip
-    # Freeze by the state only: the Euler step is a function of (qpos, qvel, ctrl), so the
-    # other Data fields of a frozen sample are recomputed from them (and never read).
-    d_new = mjx.step(model, d)
-    d_next = d_new.replace(qpos=jnp.where(still, d_new.qpos, d.qpos), qvel=jnp.where(still, d_new.qvel, d.qvel),
-                           time=jnp.where(still, d_new.time, d.time))
-    log = HapticLog(
-        x_m=ds.x_m, v_m=ds.v_m, x_d=ds.x_d, v_d=v_d, f_h=f_h, f_m=terms.f_m, f_o=terms.f_o,
-        f_e=terms.f_e, f_c=terms.f_c, d=c.d, d_res=terms.d_res, v_o=c.v, part=c.index,
-        obstacle=c.obstacle, visible=obs.visible, p_hat=os_.p_hat, active=active,
-    )  # fmt: skip
-    return d_next, _select(still, ds_new, ds), _select(still, os_, carry.op), mis, still, log
+    mp: MissionParams
+    subject: op.OperatorParams
+    grasp: Grasp
+    rigid_c: jax.Array
+    rigid_r: jax.Array
+    dt: float = static_field()
+    control_every: int = static_field()
 
+    def reference(self, state: MissionState, xs):
+        ds = state.dev
+        dtype = ds.x_d.dtype
+        return pose.PoseRef(p=ds.x_d, v=dv.reference_rate(self.mp.device, ds), R=jnp.eye(3, dtype=dtype),
+                            w=jnp.zeros(3, dtype))
 
-def _period(model, params: FlightParams, mp: MissionParams, subject, grasp: Grasp, rigid,
-            carry: MissionCarry, k):
-    """Control step k (reference from the device), then ``control_every`` ticks."""
-    ce = params.control_every
-    d0 = carry.data
-    s = observe(d0.qpos, d0.qvel, grasp.neutral)
-    eye = jnp.eye(3, dtype=d0.qpos.dtype)
-    zero = jnp.zeros(3, d0.qpos.dtype)
-    ds = carry.dev
-    ref = pose.PoseRef(p=ds.x_d, v=dv.reference_rate(mp.device, ds), R=eye, w=zero)
-    thrust, f_w, f_e, info, n_sat, veh_att, prob = loop.control(params, s, ref, carry.f_prev)
-    d_ctrl = d0.replace(ctrl=thrust.reshape(-1).astype(d0.ctrl.dtype))
+    def tick(self, state: MissionState, data, s: TeamState, tick, active):
+        """One tick on the true state ``s``: (state', still flying, HapticLog)."""
+        mp, subject, dt = self.mp, self.subject, self.dt
+        env, dev = mp.env, mp.device
+        centres, radii, vels, joints = team_spheres(mp, self.grasp, self.rigid_c, self.rigid_r, s)
+        obs = op.camera_view(env, s.p, joints)
+        ds = state.dev
+        os_, f_h = op.operator_step(subject, state.op, obs, dv.probe_of(ds), dt)
+        c = co.clearance(centres, radii, vels, env)
+        v_d = dv.reference_rate(dev, ds)
+        terms = fb.feedback_force(mp.feedback, ds.x_m, ds.v_m, c.d, c.n_o, c.v, ds.x_d, v_d, s.p, s.v,
+                                  dev.force_limit)  # fmt: skip
+        ds_new = dv.device_step(dev, ds, f_h, terms.f_c, dt)
 
-    # All ce ticks in one loop (one trace of the tick); the first tick's physics step gives the
-    # qacc used for the applied contact force, and its master side is the period's HapticLog.
-    tick0 = k * ce
+        a = state.mis
+        t = tick.astype(radii.dtype) * dt
+        dist = so3.safe_norm(s.p - env.target, 1e-12)
+        hit = active & (c.d <= 0.0)
+        done = active & ~hit & (dist < env.completion_radius)
+        still = active & ~hit & ~done
+        stf = still.astype(radii.dtype)
+        T = env.temperature
+        nan3 = jnp.full((3,), jnp.nan, radii.dtype)
+        mis = a.replace(
+            ticks=a.ticks + still.astype(jnp.int32),
+            completed=a.completed | done,
+            collided=a.collided | hit,
+            t_f=jnp.where(done, t, a.t_f),
+            t_collision=jnp.where(hit, t, a.t_collision),
+            collision_point=jnp.where(hit, centres[c.index], a.collision_point),
+            collision_com=jnp.where(hit, s.p, jnp.where(a.collided, a.collision_com, nan3)),
+            collision_part=jnp.where(hit, c.index.astype(jnp.int32), a.collision_part),
+            collision_obstacle=jnp.where(hit, c.obstacle.astype(jnp.int32), a.collision_obstacle),
+            min_clearance=jnp.where(active, jnp.minimum(a.min_clearance, c.d), a.min_clearance),
+            lse_clearance=jnp.where(active, jnp.logaddexp(a.lse_clearance, -c.d_soft / T), a.lse_clearance),
+            clearance_penalty=a.clearance_penalty + stf * dt * jax.nn.relu(mp.clearance_margin - c.d_soft) ** 2,
+            effort_sq=a.effort_sq + stf * dt * jnp.sum(f_h**2),
+            effort_abs=a.effort_abs + stf * dt * so3.safe_norm(f_h, 1e-12),
+            feedback_abs=a.feedback_abs + stf * dt * so3.safe_norm(terms.f_c, 1e-12),
+            feedback_max=jnp.where(still, jnp.maximum(a.feedback_max, so3.safe_norm(terms.f_c, 1e-12)),
+                                   a.feedback_max),
+            obstacle_max=jnp.where(
+                still, jnp.maximum(a.obstacle_max, mp.feedback.w_obstacle * so3.safe_norm(terms.f_o, 1e-12)),
+                a.obstacle_max),
+            dist_int=a.dist_int + stf * dt * dist,
+            min_dist=jnp.where(active, jnp.minimum(a.min_dist, dist), a.min_dist),
+            dist=jnp.where(active, dist, a.dist),
+        )  # fmt: skip
+        log = HapticLog(
+            x_m=ds.x_m, v_m=ds.v_m, x_d=ds.x_d, v_d=v_d, f_h=f_h, f_m=terms.f_m, f_o=terms.f_o,
+            f_e=terms.f_e, f_c=terms.f_c, d=c.d, d_res=terms.d_res, v_o=c.v, part=c.index,
+            obstacle=c.obstacle, visible=obs.visible, p_hat=os_.p_hat, active=active,
+        )  # fmt: skip
+        new = MissionState(dev=select(still, ds_new, ds), op=select(still, os_, state.op), mis=mis)
+        return new, still, log
 
-    def body(j, st):
-        d, dev_s, op_s, mis_s, act, qacc0, hlog0 = st
-        c = carry.replace(dev=dev_s, op=op_s, mis=mis_s, active=act)
-        d, dev_s, op_s, mis_s, act, hlog = _tick(params, mp, subject, grasp, rigid, c, d, tick0 + j, model)
-        first = j == 0
-        hlog0 = jax.tree.map(lambda a, b: jnp.where(first, a, b), hlog, hlog0)
-        return d, dev_s, op_s, mis_s, act, jnp.where(first, d.qacc, qacc0), hlog0
-
-    hlog_shape = jax.eval_shape(lambda: _tick(params, mp, subject, grasp, rigid, carry, d_ctrl, tick0, model)[5])
-    hlog_init = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), hlog_shape)
-    d_end, dev_end, op_end, mis_end, act_end, qacc1, hlog = jax.lax.fori_loop(
-        0, ce, body, (d_ctrl, carry.dev, carry.op, carry.mis, carry.active, d0.qacc, hlog_init))
-    f_applied_w = jnp.sum(thrust, -1)[:, None] * s.R_v[:, :, 2]
-    f_applied_b = f_applied_w @ s.R
-    acc_obj = object_accel(qacc1)  # qacc MuJoCo computed at this state (frozen: stale, unused)
-    d_contact = f_applied_b - loop.vehicle_load(params.vehicle.mass, s, acc_obj, grasp.r)
-    chi = constraints.margins(f_applied_b, d_contact, grasp, params.vehicle, params.limits)
-
-    e_p, _, _ = pose.pose_errors(s, ref)
-    pos_err = so3.safe_norm(e_p, 1e-9)
-    att_err = so3.rotation_angle(ref.R.T @ s.R)
-    healthy = loop._finite((d_end.qpos, d_end.qvel)) & (pos_err < params.divergence_error)
-    diverge = carry.active & ~healthy
-    keep = ~diverge
-    data = _select(keep, d_end, d0)
-    dev_end = _select(keep, dev_end, carry.dev)
-    op_end = _select(keep, op_end, carry.op)
-    t_c = params.dt * ce
-    mis_end = _select(keep, mis_end, carry.mis).replace(
-        diverged=carry.mis.diverged | diverge,
-        t_diverged=jnp.where(diverge, k * t_c, carry.mis.t_diverged),
-    )
-    ok = carry.active & healthy  # this period counts in the control-rate metrics
-    fl = mx.update(carry.flight, ok, k, pos_err, att_err, chi, n_sat, jnp.max(thrust),
-                   info.status != Status.CONVERGED)  # fmt: skip
-    fl = fl.replace(diverged_step=jnp.where(diverge, k.astype(jnp.int32), carry.flight.diverged_step))
-    new = MissionCarry(
-        data=data, f_prev=jnp.where(ok, f_w, carry.f_prev), flight=fl, dev=dev_end, op=op_end,
-        mis=mis_end, active=act_end & keep,
-    )  # fmt: skip
-    flog = StepLog(
-        t=k * t_c, p=s.p, rpy=so3.rpy(s.R), v=s.v, p_d=ref.p, pos_err=pos_err, att_err=att_err,
-        f_E=f_e, f_alloc=f_w, f_applied=f_applied_w, d_contact=d_contact,
-        vehicle_rpy=jax.vmap(so3.rpy)(s.R_v), vehicle_att_err=veh_att, rotor_thrust=thrust, chi=chi,
-        saturated=n_sat, alloc_status=info.status, alloc_f_prev=prob.f_prev, alloc_w=prob.w, alloc_u=prob.u,
-    )  # fmt: skip
-    return new, MissionLog(flight=flog, haptic=hlog)
+    def end_period(self, before: MissionState, after: MissionState, keep, diverge, k):
+        """A diverged sample keeps its master side at the last healthy period and is flagged."""
+        kept = select(keep, after, before)
+        t_c = k * self.dt * self.control_every
+        mis = kept.mis.replace(diverged=before.mis.diverged | diverge,
+                               t_diverged=jnp.where(diverge, t_c, before.mis.t_diverged))
+        return kept.replace(mis=mis)
 
 
 # --------------------------------------------------------------------------- flight
@@ -507,36 +456,31 @@ def _period(model, params: FlightParams, mp: MissionParams, subject, grasp: Gras
 
 def mission_start(model: mjx.Model, params: FlightParams, mp: MissionParams, sample: Sample,
                   subject: op.OperatorParams, key):
-    """(plant model, true grasp, rigid cover, initial MissionCarry) of one sample.
+    """(Episode, initial Carry) of one sample's mission.
 
     ``key``: the operator's PRNG key (raw ``jax.random.PRNGKey`` or typed).
     """
-    m, grasp, c0 = loop.start(model, params, sample)
-    dtype = c0.data.qpos.dtype
-    ds = dv.device_init(mp.device, c0.data.qpos[0:3])
-    ds = jax.tree.map(lambda x: x.astype(dtype), ds)
-    dist0 = so3.safe_norm(c0.data.qpos[0:3] - mp.env.target, 1e-12)
-    carry = MissionCarry(
-        data=c0.data, f_prev=c0.f_prev, flight=c0.acc, dev=ds, op=op.operator_init(subject, key),
-        mis=_acc_init(dtype, dist0), active=jnp.asarray(True),
-    )  # fmt: skip
-    return m, grasp, rigid_cover(mp, grasp), carry
+
+    def make_source(grasp, data):
+        dtype = data.qpos.dtype
+        ds = jax.tree.map(lambda x: x.astype(dtype), dv.device_init(mp.device, data.qpos[0:3]))
+        dist0 = so3.safe_norm(data.qpos[0:3] - mp.env.target, 1e-12)
+        rc, rr = rigid_cover(mp, grasp)
+        source = OperatorSource(mp=mp, subject=subject, grasp=grasp, rigid_c=rc, rigid_r=rr, dt=params.dt,
+                                control_every=params.control_every)
+        return source, MissionState(dev=ds, op=op.operator_init(subject, key), mis=_acc_init(dtype, dist0))
+
+    return episode.begin(model, params, sample, make_source)
 
 
-def mission_advance(m, params: FlightParams, mp: MissionParams, subject, grasp, rigid,
-                    carry: MissionCarry, ks, record: bool = True):
-    """Fly control periods ``ks`` (K,): (MissionCarry, MissionLog with leading K, or None)."""
-
-    @jax.checkpoint
-    def body(c, k):
-        c, log = _period(m, params, mp, subject, grasp, rigid, c, k)
-        return c, (log if record else None)
-
-    return jax.lax.scan(body, carry, ks)
+def mission_advance(ep: Episode, carry: Carry, ks, record: bool = True):
+    """Fly control periods ``ks`` (K,): (Carry, MissionLog with leading K, or None)."""
+    carry, logs = episode.advance(ep, carry, ks, None, record)
+    return carry, (MissionLog(flight=logs[0], haptic=logs[1]) if record else None)
 
 
-def finalize(carry: MissionCarry, params: FlightParams, mp: MissionParams) -> MissionMetrics:
-    a = carry.mis
+def finalize(carry: Carry, params: FlightParams, mp: MissionParams) -> MissionMetrics:
+    a = carry.source.mis
     dt = params.dt
     dtype = a.t_f.dtype
     flown = a.ticks.astype(dtype) * dt
@@ -555,7 +499,7 @@ def finalize(carry: MissionCarry, params: FlightParams, mp: MissionParams) -> Mi
         final_distance_m=a.dist, min_distance_m=a.min_dist, effort_sq_N2s=a.effort_sq,
         mean_hand_force_N=a.effort_abs / flown_safe, mean_feedback_force_N=a.feedback_abs / flown_safe,
         max_feedback_force_N=a.feedback_max, max_obstacle_force_N=a.obstacle_max,
-        flight=mx.finalize(carry.flight, dt * params.control_every),
+        flight=episode.metrics(carry, params),
         soft_min_clearance_m=-T * a.lse_clearance,
         loss_clearance=a.clearance_penalty,
         smooth_completion=jax.nn.sigmoid((mp.env.completion_radius - a.dist) / mp.completion_softness),
@@ -569,9 +513,8 @@ def fly_mission(model: mjx.Model, params: FlightParams, mission_params: MissionP
 
     Returns (MissionMetrics, MissionLog with a leading K axis, or None if not ``record``).
     """
-    m, grasp, rigid, carry = mission_start(model, params, mission_params, sample, subject, key)
-    ks = jnp.arange(mission_params.periods)
-    carry, logs = mission_advance(m, params, mission_params, subject, grasp, rigid, carry, ks, record)
+    ep, carry = mission_start(model, params, mission_params, sample, subject, key)
+    carry, logs = mission_advance(ep, carry, jnp.arange(mission_params.periods), record)
     return finalize(carry, params, mission_params), logs
 
 
@@ -610,88 +553,3 @@ def metrics_dict(m: MissionMetrics, cfg=None) -> dict:
             obstacles[out["collision_obstacle"]] if out["collision_obstacle"] >= 0 else None
         )
     return out
-
-
-# --------------------------------------------------------------------------- batches
-
-
-@pytree_dataclass
-class Cohort:
-    """A population draw, one row per subject (leading axis N).
-
-    Attributes:
-      sample: Sample, contact offsets (N, n, 2) m, uniform in a disc of
-        ``contacts.offset_fraction`` x the object size.
-      subject: OperatorParams (N, ...).
-      key: (N, 2) raw PRNG keys of the operators' noise.
-    """
-
-    sample: Sample
-    subject: op.OperatorParams
-    key: jax.Array
-
-
-def draw_cohort(cfg, mp: MissionParams, n_subjects: int, seed: int, dtype=None) -> Cohort:
-    """N subjects, their contact offsets and noise keys, all from ``seed``."""
-    from cooptele.model.geometry import sample_offsets
-
-    dtype = dtype or mp.object_radii.dtype
-    pop = cfg.operator.to_params(mp.env)
-    k_subj, k_off, k_noise = jax.random.split(jax.random.PRNGKey(seed), 3)
-    subject = jax.vmap(op.sample_subject, in_axes=(None, 0))(pop, jax.random.split(k_subj, n_subjects))
-    max_off = cfg.contacts.offset_fraction * cfg.object.characteristic_size
-    off = jax.vmap(lambda k: sample_offsets(k, cfg.vehicles.count, max_off))(
-        jax.random.split(k_off, n_subjects)
-    )
-    cast = lambda t: jax.tree.map(lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, t)  # noqa: E731
-    return Cohort(sample=Sample(offsets=off.astype(dtype)), subject=cast(subject),
-                  key=jax.random.split(k_noise, n_subjects))  # fmt: skip
-
-
-def take(tree, idx):
-    return jax.tree.map(lambda x: x[idx], tree)
-
-
-def concat(*trees):
-    return jax.tree.map(lambda *xs: jnp.concatenate(xs), *trees)
-
-
-def stack_feedback(fbps) -> fb.FeedbackParams:
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *fbps)
-
-
-class BatchRunner:
-    """jit(vmap) of start/advance/finalize for batches with per-row feedback params.
-
-    ``run`` flies in time segments of ``segment`` control periods and stops early
-    once every row has ended (completed, collided or diverged).
-    """
-
-    def __init__(self, setup, mp: MissionParams, segment: int = 500):
-        self.s, self.mp, self.segment = setup, mp, segment
-        axes = mission_axes(mp, feedback=True)
-        self._start = jax.jit(jax.vmap(mission_start, in_axes=(None, None, None, 0, 0, 0)))
-
-        def adv(m, params, mpb, subject, grasp, rigid, carry, ks):
-            return mission_advance(m, params, mpb, subject, grasp, rigid, carry, ks, record=False)[0]
-
-        m_axes = None  # the plant model is per row (true grasp): batched below
-        self._adv = jax.jit(jax.vmap(adv, in_axes=(0, None, axes, 0, 0, 0, 0, None)))
-        self._fin = jax.jit(jax.vmap(finalize, in_axes=(0, None, axes)))
-        del m_axes
-
-    def run(self, cohort: Cohort, fbp: fb.FeedbackParams, progress=None) -> MissionMetrics:
-        """``fbp``: FeedbackParams with a leading axis matching the cohort rows."""
-        s, mp = self.s, self.mp
-        mpb = mp.replace(feedback=fbp)
-        m, grasp, rigid, carry = self._start(s.model, s.params, mp, cohort.sample, cohort.subject, cohort.key)
-        for k0 in range(0, mp.periods, self.segment):
-            k1 = min(k0 + self.segment, mp.periods)
-            carry = self._adv(m, s.params, mpb, cohort.subject, grasp, rigid, carry, jnp.arange(k0, k1))
-            if progress is not None:
-                progress(k1)
-            if not bool(jnp.any(carry.active)):
-                if progress is not None:
-                    progress(mp.periods)
-                break
-        return self._fin(carry, s.params, mpb)

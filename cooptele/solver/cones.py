@@ -5,7 +5,7 @@ second-order cones grouped by dimension and stored component-major, ``_layout``)
 the Jordan algebra of the cones (product, division, inverse, smallest eigenvalue);
 Nesterov-Todd scaling (``_nt_scaling``, ``_apply``) and the largest step inside
 the cone (``_max_step``, ECOS's closed form). Arrays are (M, L) with a trailing
-lane axis (see :mod:`cooptele.allocation.lanes`).
+lane axis (see :mod:`cooptele.solver.lanes`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cooptele.allocation.lanes import _BlockedG, _eye, _unrolled
+from cooptele.solver.lanes import _BlockedG, _eye, _unrolled
 from cooptele.struct import pytree_dataclass, static_field
 
 

@@ -3,7 +3,7 @@
 Python loops over static indices: traced, they become a fixed graph of elementwise
 ops, which XLA fuses and Pallas/Triton keeps in registers. Used by
 :mod:`cooptele.allocation.socp` (entries (L,) lane vectors of a (k, k, L) array) and
-:mod:`cooptele.allocation.pallas_qp` (entries (T,) of a kernel tile).
+:mod:`cooptele.solver.pallas_qp` (entries (T,) of a kernel tile).
 """
 
 from __future__ import annotations

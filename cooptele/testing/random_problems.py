@@ -1,20 +1,11 @@
-"""The allocation (9)-(16) as a :class:`~cooptele.allocation.socp.ConeProgram`, and random instances.
+"""Random allocation problems for tests and benchmarks (never imported by the product).
 
-Shared by tests/test_socp.py and experiments/bench_allocation.py.
-
-Variables f = [f_1; ...; f_n] (object frame). Slack rows, in this order
-(``allocation_dims(n)``):
-
-- linear, 5 per vehicle, vehicle-major: lower thrust u_i^T f_i >= f_min
-  (linearised (10)); fragility n_i^T d_i >= -f_frag (11); pull-off
-  n_i^T d_i <= k (12); twist +-n_i^T tau_i <= mu_t N_i (12, two rows);
-- SOC dim 4, 2 per vehicle: joint cone |f_i| <= a_i^T f_i / cos(gamma) (9),
-  thrust |f_i| <= f_max (10);
-- SOC dim 3, 2 per vehicle: slip |(t_i, o_i)^T d_i| <= mu_s N_i, peel
-  |(t_i, o_i)^T tau_i| <= r_d N_i (12);
-
-with d_i = f_i - w_i, tau_i = r_b,i x d_i, N_i = k - n_i^T d_i. Cost (15):
-P = (1 + 2 eps) I, q = -2 eps f_prev. Equality (14): [I ... I; S(r_1) ... S(r_n)] f = f_E.
+``sample_allocation`` draws a realistic problem (16) of the allocation's size (hover of a
+4.5 kg system, +-30 % force, +-3 N m) as a :class:`~cooptele.solver.ConeProgram` through
+:func:`cooptele.allocation.program.allocation_program`; ``plant_active`` moves a problem's
+optimum onto chosen cones; ``polyhedral_outer`` replaces every cone by a polyhedral
+outer approximation (the QP that qpax and jaxopt solve); ``wrench_elimination`` is the
+closed-form elimination of the wrench equality for three vehicles.
 """
 
 from __future__ import annotations
@@ -23,25 +14,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cooptele.allocation.socp import ConeDims, ConeProgram, Elimination
-from cooptele.struct import pytree_dataclass
+from cooptele.allocation.constraints import Limits
+from cooptele.allocation.program import allocation_program
+from cooptele.so3 import skew
+from cooptele.solver import ConeDims, ConeProgram, Elimination
 
 HOVER_MASS = 4.5  # kg, object + 3 vehicles
 GRAVITY = 9.81
-
-
-@pytree_dataclass
-class Limits:
-    """Scalar limits of (9)-(12) (N, m, -)."""
-
-    f_max: jax.Array
-    f_min: jax.Array
-    cos_gamma: jax.Array
-    k: jax.Array
-    mu_s: jax.Array
-    mu_t: jax.Array  # m
-    r_d: jax.Array  # m
-    f_frag: jax.Array
 
 
 def default_limits(dtype=jnp.float64) -> Limits:
@@ -55,70 +34,6 @@ def default_limits(dtype=jnp.float64) -> Limits:
         mu_t=c(0.02),
         r_d=c(0.05),
         f_frag=c(50.0),
-    )
-
-
-def allocation_dims(n: int = 3) -> ConeDims:
-    """Cone sizes of :func:`allocation_program`; blocks: every cone reads one vehicle's force."""
-    per_vehicle = tuple(i for i in range(n) for _ in range(5)) + 2 * tuple(i for i in range(n) for _ in range(2))
-    return ConeDims(n_lin=5 * n, soc=(4,) * (2 * n) + (3,) * (2 * n), blocks=per_vehicle)
-
-
-def skew(r):
-    x, y, z = r[..., 0], r[..., 1], r[..., 2]
-    o = jnp.zeros_like(x)
-    return jnp.stack([jnp.stack([o, -z, y], -1), jnp.stack([z, o, -x], -1), jnp.stack([-y, x, o], -1)], -2)
-
-
-def wrench_map(r):
-    """G of (14): (6, 3n) from vehicle positions r (n, 3)."""
-    n = r.shape[0]
-    top = jnp.tile(jnp.eye(3, dtype=r.dtype), (1, n))
-    bottom = jnp.concatenate(list(skew(r)), axis=1)
-    return jnp.concatenate([top, bottom], axis=0)
-
-
-def allocation_program(r, t, o, nrm, r_b, w, a, u, f_E, f_prev, eps, lim: Limits) -> ConeProgram:
-    """ConeProgram of (16) for one step; per-vehicle arrays are (n, 3), f_prev (n, 3)."""
-    n = r.shape[0]
-    dt = r.dtype
-    eye = jnp.eye(3, dtype=dt)
-    z3 = jnp.zeros(3, dt)
-    lin_G, lin_h, c4_G, c4_h, c3_G, c3_h = [], [], [], [], [], []
-    for i in range(n):
-        ni, ti, oi, wi, rbi = nrm[i], t[i], o[i], w[i], r_b[i]
-        c = jnp.cross(ni, rbi)  # n^T (r_b x d) = c^T d
-        plus, minus = c + lim.mu_t * ni, -c + lim.mu_t * ni
-        lin_G.append(jnp.stack([-u[i], -ni, ni, plus, minus]))
-        lin_h.append(
-            jnp.stack([-lim.f_min, lim.f_frag - ni @ wi, lim.k + ni @ wi, lim.mu_t * lim.k + plus @ wi, lim.mu_t * lim.k + minus @ wi])
-        )
-        c4_G += [-jnp.concatenate([a[i][None] / lim.cos_gamma, eye]), -jnp.concatenate([z3[None], eye])]
-        c4_h += [jnp.zeros(4, dt), jnp.concatenate([lim.f_max[None], z3])]
-        ct, co = jnp.cross(ti, rbi), jnp.cross(oi, rbi)
-        c3_G += [jnp.stack([lim.mu_s * ni, -ti, -oi]), jnp.stack([lim.r_d * ni, -ct, -co])]
-        c3_h += [
-            jnp.stack([lim.mu_s * (lim.k + ni @ wi), -ti @ wi, -oi @ wi]),
-            jnp.stack([lim.r_d * (lim.k + ni @ wi), -ct @ wi, -co @ wi]),
-        ]
-
-    def place(blocks, per):
-        """Stack per-vehicle (rows, 3) blocks into (rows_total, 3n)."""
-        rows = []
-        for j, blk in enumerate(blocks):
-            i = j // per
-            rows.append(jnp.concatenate([jnp.zeros((blk.shape[0], 3 * i), dt), blk, jnp.zeros((blk.shape[0], 3 * (n - i - 1)), dt)], 1))
-        return jnp.concatenate(rows, 0)
-
-    G = jnp.concatenate([place(lin_G, 1), place(c4_G, 2), place(c3_G, 2)], 0)
-    h = jnp.concatenate([jnp.concatenate(lin_h), jnp.concatenate(c4_h), jnp.concatenate(c3_h)])
-    return ConeProgram(
-        P=(1.0 + 2.0 * eps) * jnp.eye(3 * n, dtype=dt),
-        q=-2.0 * eps * f_prev.reshape(-1),
-        A=wrench_map(r),
-        b=f_E,
-        G=G,
-        h=h,
     )
 
 

@@ -1,7 +1,8 @@
-"""The linear-cone iterations of :mod:`cooptele.allocation.socp` as ONE Pallas kernel.
+"""The linear-cone iterations of :mod:`cooptele.solver` as ONE Pallas kernel.
 
-``socp._run_lin`` (the Mehrotra predictor-corrector of a QP after elimination,
-``minimise 0.5 a^T P a + q^T a  s.t.  G a + s = h, s >= 0``) written as a kernel
+The Mehrotra predictor-corrector of a QP after elimination (``solver.ipm._run`` with
+linear cones only, ``minimise 0.5 a^T P a + q^T a  s.t.  G a + s = h, s >= 0``; for
+R+ the Nesterov-Todd direction is the plain primal-dual one) written as a kernel
 over tiles of ``lanes`` problems: a tile's data (G, h, P, q and the iterate) are
 loaded once as (rows, lanes) arrays (registers, or thread-local memory where
 Triton spills), every iteration runs inside
@@ -9,8 +10,9 @@ the kernel (a ``while_loop`` that stops when all lanes of the tile are done), an
 only the result is written back. With XLA each iteration is about a hundred
 kernels, each a pass over (rows, batch) arrays in GPU memory; here the memory
 traffic of a whole solve is one read of the problem. Same method, same per-lane
-freezing, step rejection and convergence tests as ``_run_lin`` (the sums run in
-another order, so the iterates agree to rounding, not bitwise).
+freezing, step rejection and convergence tests as the XLA path (every row reduction
+stacked into one pass; the sums run in another order, so the iterates agree to
+rounding, not bitwise).
 
 Rows are padded to a power of two (Triton's tile sizes) with inert rows
 (G = 0, h = 1, s = 1, z = 0) that every row reduction masks out; lanes are
@@ -45,7 +47,7 @@ try:
 except ImportError:  # a jax without it has no such flag either
     pass
 
-from cooptele.allocation import unrolled
+from cooptele.solver import unrolled
 
 
 def _next_pow2(n):
@@ -229,7 +231,7 @@ def _kernel(k, M, Mp, n_iter, degree, tol, dual_tol, step_fraction, refine, cert
 
 def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual_tol, step_fraction, refine,
         cert_tol, lanes=16, warps=4, interpret=None, basis=None, runs=None):
-    """The iterations of ``socp._run_lin`` on lane-last data, one kernel call.
+    """The main-phase (or elastic) iterations of a QP on lane-last data, one kernel call.
 
     Args (L lanes, k unknowns, M rows): P (k, k, L), q (k, L), c0 (L,), G (k, M, L)
     (column-major), h (M, L), iterate a (k, L), s, z (M, L) with s, z > 0,
@@ -291,7 +293,7 @@ def run(P, q, c0, G, h, a, s, z, done, steps, cert, *, degree, n_iter, tol, dual
 
 def supported(settings, lay):
     """True when the settings ask for the kernel and the cone is linear only."""
-    return settings.kernel == "pallas" and not lay[2]
+    return settings.kernel is not None and not lay[2]
 
 
 __all__ = ["run", "supported"]

@@ -2,11 +2,11 @@
 
 Every per-problem array carries a TRAILING lane axis L: vectors (m, L), matrices
 (m, k, L), per-lane scalars (L,). Cholesky factors and triangular solves unroll
-over static indices (:mod:`cooptele.allocation.unrolled`) when small, and run as
+over static indices (:mod:`cooptele.solver.unrolled`) when small, and run as
 (k, k, L) array ops beyond (see ``_unrolled``). A column-major constraint matrix
 (c, r, L) may also be a :class:`_BlockedG` (block-structured G, the elastic phase
-with ``ConeDims.blocks``). Package-internal: used by :mod:`~cooptele.allocation.cones`,
-:mod:`~cooptele.allocation.elimination` and :mod:`~cooptele.allocation.socp`.
+with ``ConeDims.blocks``). Package-internal: used by :mod:`~cooptele.solver.cones`,
+:mod:`~cooptele.solver.elimination` and :mod:`~cooptele.allocation.socp`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cooptele.allocation import unrolled
+from cooptele.solver import unrolled
 from cooptele.struct import pytree_dataclass, static_field
 
 # Loops over columns / matrix entries of size k are unrolled (XLA fuses the per-lane scalar

@@ -11,7 +11,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from cooptele.allocation.lanes import _chol, _chol_solve, _eye, _mm, _mv, _t, _unlanes
+from cooptele.solver.lanes import _chol, _chol_solve, _eye, _mm, _mv, _t, _unlanes
 from cooptele.struct import pytree_dataclass
 
 

@@ -1,0 +1,109 @@
+"""``cooptele mission CONFIG --out DIR``: one surrogate operator flies the mission of Sec. IV.
+
+Writes ``trajectory.npz``, ``config.yaml``, ``metrics.json``, Figs 6-8 and Fig. 9-like
+figures.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import numpy as np
+import typer
+from rich.table import Table
+
+from cooptele.cli.common import err, load, progress
+
+
+def _setup(config: Path, overrides, time_limit):
+    cfg = load(config, overrides)
+    import jax
+
+    jax.config.update("jax_enable_x64", cfg.precision == "float64")
+    from cooptele.sim import build
+    from cooptele.sim import mission as ms
+
+    s = build.setup(cfg, 1.0)  # the scripted reference is not used
+    mp = ms.mission_params(cfg, time_limit)
+    return cfg, s, mp
+
+
+def mission(
+    config: Annotated[Path, typer.Argument(help="scenario YAML, e.g. configs/paper.yaml")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("runs/mission"),
+    overrides: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=VALUE override, repeatable")] = None,
+    feedback: Annotated[bool, typer.Option("--feedback/--no-feedback", help="haptic feedback on the master")] = True,
+    seed: Annotated[Optional[int], typer.Option(help="draw the subject, its noise and the contact offsets from this seed; default: the mean subject, nominal contacts, noise key 0")] = None,
+    time_limit: Annotated[Optional[float], typer.Option(help="s, mission time limit (default: flight.duration)")] = None,
+    chunk: Annotated[float, typer.Option(help="s of simulated time per progress update")] = 5.0,
+    figures: Annotated[bool, typer.Option(help="write the figures")] = True,
+) -> None:
+    """Fly the teleoperated mission with one surrogate operator."""
+    cfg, s, mp = _setup(config, overrides, time_limit)
+    import jax
+    import jax.numpy as jnp
+
+    from cooptele.master import operator as op
+    from cooptele.reports import mission_figures as mf
+    from cooptele.sim import mission as ms
+    from cooptele.sim import cohort as ch
+
+    if not feedback:
+        mp = mp.replace(feedback=ms.feedback_off(mp.feedback))
+    if seed is None:
+        subject = op.mean_subject(cfg.operator.to_params(mp.env))
+        subject = jax.tree.map(lambda x: x.astype(mp.object_radii.dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, subject)
+        sample, key = s.sample(), jax.random.PRNGKey(0)
+    else:
+        c = ch.draw_cohort(cfg, mp, 1, seed)
+        subject, sample, key = ch.take(c.subject, 0), ch.take(c.sample, 0), c.key[0]
+    out.mkdir(parents=True, exist_ok=True)
+    start = jax.jit(ms.mission_start)
+    advance = jax.jit(ms.mission_advance, static_argnames="record")
+    t_c = s.t_control
+    per = max(1, int(round(chunk / t_c)))
+    logs = []
+    t0 = time.perf_counter()
+    with progress() as bar:
+        task = bar.add_task(f"mission {cfg.name} (first chunk compiles)", total=mp.periods, info="")
+        ep, carry = start(s.model, s.params, mp, sample, subject, key)
+        for k0 in range(0, mp.periods, per):
+            k1 = min(k0 + per, mp.periods)
+            carry, log = advance(ep, carry, jnp.arange(k0, k1))
+            logs.append(jax.device_get(log))
+            bar.update(task, completed=k1, info=f"t = {k1 * t_c:5.1f} s", description=f"mission {cfg.name}")
+            if not bool(carry.active):
+                bar.update(task, completed=mp.periods)
+                break
+    wall = time.perf_counter() - t0
+    log = jax.tree.map(lambda *xs: np.concatenate(xs), *logs)
+    met = ms.metrics_dict(ms.finalize(carry, s.params, mp), cfg)
+    met["feedback"] = feedback
+    met["seed"] = seed
+    met["wall_time_s"] = wall
+    met["time_limit_s"] = mp.periods * t_c
+    met["contact_offsets_m"] = np.asarray(sample.offsets).tolist()
+    met["subject"] = {k: np.asarray(v).tolist() for k, v in subject.__dict__.items()}
+    arrays = ms.log_arrays(log)
+    from cooptele.reports.output import write_flight
+
+    written = write_flight(out, arrays, cfg, met, figures)
+    if figures:
+        written += mf.write_mission(arrays, cfg, out, met, feedback)
+
+    table = Table(title=f"mission {cfg.name}, feedback {'on' if feedback else 'off'}: {wall:.1f} s wall")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for k in ("outcome", "t_f_s", "collision_time_s", "collision_part", "collision_obstacle", "min_clearance_m",
+              "mean_hand_force_N", "mean_feedback_force_N"):  # fmt: skip
+        v = met[k]
+        table.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
+    for k in ("tracking_performance_m", "max_position_error_m", "max_rotor_thrust_N"):
+        table.add_row(k, f"{met['flight'][k]:.4g}")
+    err.print(table)
+    for p in written:
+        err.print(f"wrote {p}", highlight=False)
+
+

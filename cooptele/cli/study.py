@@ -1,0 +1,99 @@
+"""``cooptele study CONFIG --subjects N --out DIR``: a population of surrogate operators,
+each flying the mission with and without haptic feedback (same subject, noise and contact
+offsets), beside the paper's Table I.
+
+A mission sweep on the batch engine (the scenario's feedback at grid point 0, every term
+off at point 1; the same Parquet chunks, resume and fingerprint as every sweep), then
+``table.md``, ``table.json``, ``subjects.csv`` and ``study.png`` from its rows.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from cooptele.cli.common import err, fail, load
+from cooptele.cli.sweep import SweepProgress
+from cooptele.errors import ConfigError
+
+
+def study(
+    config: Annotated[Path, typer.Argument(help="scenario YAML, e.g. configs/mission.yaml")],
+    subjects: Annotated[int, typer.Option("--subjects", "-n", help="number of surrogate operators")] = 32,
+    out: Annotated[Path, typer.Option("--out", "-o", help="output folder (resumes if it holds this study)")] = Path("runs/study"),
+    overrides: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=VALUE override, repeatable")] = None,
+    seed: Annotated[int, typer.Option(help="population seed")] = 0,
+    chunk: Annotated[int, typer.Option(help="missions per stored chunk")] = 64,
+    lanes: Annotated[int, typer.Option(help="compiled vmap width")] = 16,
+    time_limit: Annotated[Optional[float], typer.Option(help="s, mission time limit (default: flight.duration)")] = None,
+) -> None:
+    """A population flown with and without haptic feedback, beside the paper's Table I."""
+    load(config, overrides)  # a bad scenario or override: one line per mistake, before anything else
+    import jax
+
+    from cooptele.batch import run, study_sweep
+    from cooptele.config import parse_overrides
+    from cooptele.reports import mission_figures as mf
+    from cooptele.reports.study import PAPER, study_rows, summarise, table_markdown
+
+    try:
+        sw = study_sweep(config, subjects, seed=seed, chunk=chunk, lanes=lanes, time_limit=time_limit,
+                         overrides=parse_overrides(overrides))
+    except ConfigError as e:
+        raise fail(e) from None
+    jax.config.update("jax_enable_x64", sw.base.precision == "float64")
+    cols = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+            TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn())
+    t0 = time.perf_counter()
+    try:
+        with Progress(*cols, console=err) as bar:
+            res = run(sw, out, progress=SweepProgress(bar, "study (missions, both arms)"))
+    except ConfigError as e:
+        raise fail(e) from None
+    wall = time.perf_counter() - t0
+    rows = study_rows(res)
+    summary = summarise(rows)
+    command = "cooptele study " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else f"cooptele study {config} --subjects {subjects}"
+    info = {"subjects": subjects, "seed": seed, "time limit s": round(sw.configs[0].flight.duration
+                                                                      if time_limit is None else time_limit, 3),
+            "wall s": round(wall, 1), "config": str(config)}  # fmt: skip
+    (out / "table.md").write_text(table_markdown(summary, command, info))
+    (out / "table.json").write_text(json.dumps({"command": command, "info": info, "paper": PAPER, "ours": summary},
+                                               indent=2))
+    with open(out / "subjects.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    mf.study_figure(rows, out / "study.png")
+
+    table = Table(title=f"{subjects} subjects x (feedback on, off) in {wall:.0f} s wall")
+    table.add_column("")
+    for col in ("paper on", "ours on", "paper off", "ours off"):
+        table.add_column(col, justify="right")
+
+    def rate(a):
+        lo, hi = a["failure_ci95"]
+        return f"{100 * a['failure_rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
+
+    def st(a, k, nd):
+        x = a[k]
+        if x["n"] == 0:
+            return "–"
+        return f"{x['mean']:.{nd}f} ({x['std'] or 0:.{nd}f})"
+
+    on, off = summary["on"], summary["off"]
+    table.add_row("failure (collision)", "10 %", rate(on), "20 %", rate(off))
+    table.add_row("t_f s", "26.88 (5.21)", st(on, "t_f_s", 2), "27.82 (3.92)", st(off, "t_f_s", 2))
+    table.add_row("tracking m", "0.134 (0.038)", st(on, "tracking_performance_m", 3), "0.172 (0.038)",
+                  st(off, "tracking_performance_m", 3))  # fmt: skip
+    table.add_row("completed", "9/10", f"{on['completed']}/{on['subjects']}", "8/10", f"{off['completed']}/{off['subjects']}")
+    err.print(table)
+    err.print(f"wrote {out}/table.md, table.json, subjects.csv, study.png, results.parquet, summary.csv", highlight=False)

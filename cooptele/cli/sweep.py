@@ -1,0 +1,83 @@
+"""``cooptele sweep SWEEP --out DIR``: a Monte Carlo batch or grid on the batch engine."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from cooptele.cli.common import err, fail
+
+
+class SweepProgress:
+    """rich progress bar with samples per second and ETA."""
+
+    def __init__(self, bar: Progress, name: str):
+        self.bar, self.name, self.task = bar, name, None
+
+    def start(self, total: int, done: int) -> None:
+        self.task = self.bar.add_task(f"{self.name}", total=total, completed=done, rate="")
+
+    def advance(self, n: int, seconds: float) -> None:
+        self.bar.update(self.task, advance=n, rate=f"{n / max(seconds, 1e-9):,.0f} samples/s")
+
+
+def sweep(
+    sweep_file: Annotated[Path, typer.Argument(help="sweep YAML, e.g. configs/sweeps/offsets_mc.yaml")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="output folder (resumes if it holds this sweep)")],
+    chunk: Annotated[Optional[int], typer.Option(help="samples per stored chunk (overrides the file)")] = None,
+    lanes: Annotated[Optional[int], typer.Option(help="compiled vmap width (overrides the file)")] = None,
+    coordinator: Annotated[Optional[str], typer.Option(help="multi-host: coordinator host:port (jax.distributed)")] = None,
+    num_processes: Annotated[int, typer.Option(help="multi-host: number of processes")] = 1,
+    process_id: Annotated[int, typer.Option(help="multi-host: this process's index")] = 0,
+) -> None:
+    """Run a sweep / Monte Carlo batch; killed runs resume with the same command."""
+    import jax
+
+    if coordinator:  # before anything touches a JAX backend
+        jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
+        num_processes, process_id = jax.process_count(), jax.process_index()
+        jax.config.update("jax_default_device", jax.local_devices()[0])  # each host computes on its own devices
+    from cooptele.batch import load_sweep, run
+    from cooptele.config import ConfigError
+
+    try:
+        sw = load_sweep(sweep_file, chunk, lanes)
+    except ConfigError as e:
+        raise fail(e) from None
+    jax.config.update("jax_enable_x64", sw.base.precision == "float64")
+    cols = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+            TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn())
+    t0 = time.perf_counter()
+    try:
+        with Progress(*cols, console=err) as bar:
+            res = run(sw, out, process_index=process_id, process_count=num_processes,
+                      progress=SweepProgress(bar, sw.spec.name))
+    except ConfigError as e:
+        raise fail(e) from None
+    if res is None:
+        err.print(f"process {process_id}: chunks written to {out}; process 0 merges")
+        return
+    import pandas as pd
+
+    summ = pd.read_csv(out / "summary.csv")
+    table = Table(title=f"{sw.spec.name}: {sw.total} samples in {time.perf_counter() - t0:.1f} s")
+    show = ["point"] + [c for c in summ.columns if c.startswith("grid.")] + [
+        "failure_rate", "max_position_error_m.mean", "max_position_error_m.q95", "tracking_performance_m.mean",
+        "max_attitude_error_deg.mean",  # mode: reference
+        "completed_rate", "collided_rate", "t_f_s.mean", "flight.tracking_performance_m.mean"]  # mode: mission
+    show = [c for c in show if c in summ.columns]
+    for c in show:
+        table.add_column(c, justify="right")
+    for _, row in summ.iterrows():
+        table.add_row(*[f"{row[c]:.4g}" if isinstance(row[c], float) else str(row[c]) for c in show])
+    err.print(table)
+    extra = ", timeseries.parquet" if sw.spec.timeseries is not None else ""
+    err.print(f"wrote {out}/results.parquet{extra}, summary.csv, summary.json, versions.json, memory.json",
+                    highlight=False)
+
+

@@ -1,0 +1,158 @@
+"""The with/without-feedback study beside the paper's Table I: rows from a mission sweep,
+Wilson and bootstrap intervals, paired differences, the Markdown table."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+# The paper's Table I (10 subjects, HIL): failure fraction; mean (std) over successful trials.
+PAPER = {
+    "on": {"failure": 0.10, "t_f": (26.88, 5.21), "tracking": (0.134, 0.038)},
+    "off": {"failure": 0.20, "t_f": (27.82, 3.92), "tracking": (0.172, 0.038)},
+}
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a proportion k/n."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
+def bootstrap_mean(x, n_boot: int = 4000, seed: int = 0) -> tuple[float, float]:
+    """95 % percentile-bootstrap interval of the mean."""
+    x = np.asarray(x, float)
+    if len(x) < 2:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, len(x), (n_boot, len(x)))].mean(1)
+    return tuple(float(v) for v in np.percentile(means, [2.5, 97.5]))
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Per arm: counts, failure (collision) rate with Wilson CI, t_f and tracking over
+    completed trials (mean, std, bootstrap CI of the mean); paired on-off differences."""
+    out = {}
+    for arm in ("on", "off"):
+        r = [x for x in rows if x["feedback"] == arm]
+        n = len(r)
+        col = sum(x["collided"] for x in r)
+        comp = [x for x in r if x["completed"]]
+        tf = np.array([x["t_f_s"] for x in comp])
+        tp = np.array([x["tracking_performance_m"] for x in comp])
+
+        def stat(v):
+            if len(v) == 0:
+                return {"mean": None, "std": None, "ci95": [None, None], "n": 0}
+            return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if len(v) > 1 else None,
+                    "ci95": list(bootstrap_mean(v)), "n": int(len(v))}  # fmt: skip
+
+        out[arm] = {
+            "subjects": n,
+            "completed": len(comp),
+            "collided": int(col),
+            "diverged": int(sum(x["diverged"] for x in r)),
+            "incomplete_time_limit": int(sum(x["timed_out"] for x in r)),
+            "failure_rate": col / n if n else None,
+            "failure_ci95": list(wilson(col, n)),
+            "not_completed_rate": (n - len(comp)) / n if n else None,
+            "not_completed_ci95": list(wilson(n - len(comp), n)),
+            "t_f_s": stat(tf),
+            "tracking_performance_m": stat(tp),
+            "mean_hand_force_N": stat(np.array([x["mean_hand_force_N"] for x in comp])),
+            "min_clearance_m": stat(np.array([x["min_clearance_m"] for x in r])),
+        }
+    on = {x["subject"]: x for x in rows if x["feedback"] == "on"}
+    off = {x["subject"]: x for x in rows if x["feedback"] == "off"}
+    both = [s for s in on if s in off and on[s]["completed"] and off[s]["completed"]]
+    paired = {"n": len(both)}
+    for key in ("t_f_s", "tracking_performance_m"):
+        d = np.array([on[s][key] - off[s][key] for s in both])
+        paired[key] = {"mean": float(d.mean()) if len(d) else None, "ci95": list(bootstrap_mean(d)) if len(d) > 1 else [None, None]}
+    out["paired_on_minus_off"] = paired
+    return out
+
+
+def _fmt(v, nd=3):
+    return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{nd}f}"
+
+
+def table_markdown(summary: dict, command: str, info: dict) -> str:
+    lines = [
+        "# Haptic feedback study (surrogate operators) beside the paper's Table I",
+        "",
+        f"Command: `{command}`",
+        "",
+        ", ".join(f"{k}: {v}" for k, v in info.items()),
+        "",
+        "| quantity | paper, feedback on | ours, feedback on | paper, feedback off | ours, feedback off |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+
+    def ours_rate(a, key, ci):
+        return f"{100 * a[key]:.1f} % [{100 * a[ci][0]:.1f}, {100 * a[ci][1]:.1f}]"
+
+    def ours_stat(a, key, nd):
+        s = a[key]
+        if s["n"] == 0:
+            return "– (no completed trial)"
+        return f"{_fmt(s['mean'], nd)} ({_fmt(s['std'], nd)}), CI95 of mean [{_fmt(s['ci95'][0], nd)}, {_fmt(s['ci95'][1], nd)}], n = {s['n']}"
+
+    on, off = summary["on"], summary["off"]
+    lines.append(f"| failure (collision) | 10 % (1/10) | {ours_rate(on, 'failure_rate', 'failure_ci95')} "
+                 f"| 20 % (2/10) | {ours_rate(off, 'failure_rate', 'failure_ci95')} |")  # fmt: skip
+    lines.append(f"| not completed (any reason) | – | {ours_rate(on, 'not_completed_rate', 'not_completed_ci95')} "
+                 f"| – | {ours_rate(off, 'not_completed_rate', 'not_completed_ci95')} |")  # fmt: skip
+    lines.append(f"| t_f, s, mean (std) | 26.88 (5.21) | {ours_stat(on, 't_f_s', 2)} | 27.82 (3.92) | {ours_stat(off, 't_f_s', 2)} |")
+    lines.append(f"| tracking (1/t_f)∫‖x̃‖dt, m | 0.134 (0.038) | {ours_stat(on, 'tracking_performance_m', 4)} "
+                 f"| 0.172 (0.038) | {ours_stat(off, 'tracking_performance_m', 4)} |")  # fmt: skip
+    lines.append(f"| mean hand force, N | – | {ours_stat(on, 'mean_hand_force_N', 2)} | – | {ours_stat(off, 'mean_hand_force_N', 2)} |")
+    lines.append(f"| min clearance, m | – | {ours_stat(on, 'min_clearance_m', 3)} | – | {ours_stat(off, 'min_clearance_m', 3)} |")
+    lines.append("")
+    for arm in ("on", "off"):
+        a = summary[arm]
+        lines.append(f"feedback {arm}: {a['subjects']} subjects, {a['completed']} completed, {a['collided']} collided, "
+                     f"{a['diverged']} diverged, {a['incomplete_time_limit']} still flying at the time limit.")  # fmt: skip
+    p = summary["paired_on_minus_off"]
+    lines.append("")
+    lines.append(f"Paired (same subject completed both arms, n = {p['n']}), on − off: "
+                 f"t_f {_fmt(p['t_f_s']['mean'], 2)} s CI95 [{_fmt(p['t_f_s']['ci95'][0], 2)}, {_fmt(p['t_f_s']['ci95'][1], 2)}]; "
+                 f"tracking {_fmt(p['tracking_performance_m']['mean'], 4)} m CI95 [{_fmt(p['tracking_performance_m']['ci95'][0], 4)}, "
+                 f"{_fmt(p['tracking_performance_m']['ci95'][1], 4)}].")  # fmt: skip
+    lines.append("")
+    lines.append("Failure-rate intervals: Wilson score; mean intervals: percentile bootstrap (4000 resamples). "
+                 "t_f and tracking are over completed trials, as in the paper.")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def study_rows(results: pd.DataFrame) -> list[dict]:
+    """One row per (subject, arm) from a study sweep's ``results.parquet``: grid point 0 is
+    the scenario's own feedback ("on"), point 1 every term off ("off"); the draw index is
+    the subject, so both arms of a subject share its operator, noise and contact offsets."""
+    rows = []
+    for d in results.to_dict("records"):
+        rows.append({
+            "subject": int(d["draw"]), "feedback": "on" if int(d["point"]) == 0 else "off",
+            "outcome": d["outcome"], "completed": bool(d["completed"]), "collided": bool(d["collided"]),
+            "diverged": bool(d["diverged"]), "timed_out": bool(d["timed_out"]), "t_f_s": float(d["t_f_s"]),
+            "collision_time_s": float(d["collision_time_s"]),
+            "tracking_performance_m": float(d["flight.tracking_performance_m"]),
+            "max_position_error_m": float(d["flight.max_position_error_m"]),
+            "min_clearance_m": float(d["min_clearance_m"]), "mean_hand_force_N": float(d["mean_hand_force_N"]),
+            "mean_feedback_force_N": float(d["mean_feedback_force_N"]), "route": d["operator.route"],
+            "delay_s": float(d["operator.delay_s"]), "cruise_speed_mps": float(d["operator.cruise_speed_mps"]),
+        })  # fmt: skip
+    return rows
