@@ -1,6 +1,7 @@
 """Batch engine: resumable after a real kill, deterministic over chunk size and
 device count, bad sweep input refused before compute, shipped sweeps run."""
 
+import json
 import os
 import signal
 import subprocess
@@ -11,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from typer.testing import CliRunner
 
 from cooptele.batch import load_sweep, run
 from cooptele.batch.store import chunk_path
@@ -37,22 +39,22 @@ def _results(out: Path) -> pd.DataFrame:
 def reference(tmp_path_factory):
     """The uninterrupted run, in process."""
     out = tmp_path_factory.mktemp("ref") / "ref"
-    return run(load_sweep(CI_SWEEP, chunk=2), out)  # chunks of 2, as the killed run below (one compiled shape)
+    return run(load_sweep(CI_SWEEP), out)  # chunks of 4 (two lanes-wide vmaps), as every run below
 
 
 def test_results_have_one_row_per_sample_with_parameters_and_flags(reference):
     res = reference
-    assert list(res["sample"]) == list(range(8))
+    assert list(res["sample"]) == list(range(12))
     for col in ("offset0_t_m", "offset2_z_m", "max_position_error_m", "violation_fraction.peel", "failed",
                 "diverged", "allocation_not_converged"):
         assert col in res
-    off = res[[c for c in res.columns if c.startswith("offset")]].to_numpy().reshape(8, 3, 2)
+    off = res[[c for c in res.columns if c.startswith("offset")]].to_numpy().reshape(12, 3, 2)
     assert np.all(np.linalg.norm(off, axis=-1) <= 0.1 * 0.30 + 1e-12)
     assert np.all(np.linalg.norm(off, axis=-1) > 0)
 
 
 def test_chunk_size_does_not_change_results(reference, tmp_path):
-    res = run(load_sweep(CI_SWEEP, chunk=3), tmp_path / "c3")  # padded to 4: a lax.map over two vmaps
+    res = run(load_sweep(CI_SWEEP, chunk=3), tmp_path / "c3")  # 4 chunks, each padded to the 4 of the reference
     pd.testing.assert_frame_equal(res, reference, check_exact=True)
 
 
@@ -100,17 +102,15 @@ def test_resume_after_kill_equals_uninterrupted_run(reference, tmp_path):
     out = tmp_path / "killed"
     env = dict(os.environ, JAX_PLATFORMS="cpu",
                XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=1")
-    p = subprocess.run([sys.executable, "-c", _KILLED_AFTER_TWO_CHUNKS, "sweep", str(CI_SWEEP), "--out", str(out),
-                        "--chunk", "2"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    p = subprocess.run([sys.executable, "-c", _KILLED_AFTER_TWO_CHUNKS, "sweep", str(CI_SWEEP), "--out", str(out)],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert p.returncode == -signal.SIGKILL, p.stderr
     assert not (out / "results.parquet").exists()
     done = sorted((out / "chunks").glob("chunk_*.parquet"))
     assert [d.name for d in done] == [chunk_path(out, i).name for i in (0, 1)]
-    # a corrupt chunk left behind is detected and redone
-    chunk_path(out, 3).write_bytes(b"not parquet")
-    p = _cli(["sweep", str(CI_SWEEP), "--out", str(out), "--chunk", "2"])
-    _, err = p.communicate(timeout=600)
-    assert p.returncode == 0, err
+    # a corrupt chunk left behind is detected and redone (the resume in process: one import less)
+    chunk_path(out, 2).write_bytes(b"not parquet")
+    pd.testing.assert_frame_equal(run(load_sweep(CI_SWEEP), out), reference, check_exact=True)
     pd.testing.assert_frame_equal(_results(out), reference, check_exact=True)
 
 
@@ -223,10 +223,44 @@ def test_mission_sweep_flies_the_operator_population_with_feedback_on_and_off(tm
     summ = pd.read_csv(tmp_path / "m" / "summary.csv")
     assert {"completed_rate", "collided_rate", "timed_out_rate", "t_f_s.mean"} <= set(summ.columns)
     assert list(summ["timed_out_rate"]) == [1.0, 1.0]
-    import json
-
     mem = json.loads((tmp_path / "m" / "memory.json").read_text())
     assert mem["xla_bytes_per_device_call"] > 0 and mem["lanes"] == 2
+
+
+def test_study_cli_tiny_and_resumable(tmp_path):
+    """2 subjects (both arms: 4 missions) in chunks of 2 on the batch engine, the shapes of
+    mission_feedback_ci (one compiled program); a lost chunk is recomputed alone and the
+    tables are unchanged; another study in the same folder is refused with one line."""
+    from cooptele.cli import app
+
+    out = tmp_path / "study"
+    args = ["study", str(ROOT / "configs/mission.yaml"), "--subjects", "2", "--chunk", "2", "--lanes", "2",
+            "--time-limit", "0.5", "--out", str(out)]  # fmt: skip
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    table = json.loads((out / "table.json").read_text())
+    assert table["ours"]["on"]["subjects"] == 2 and table["ours"]["off"]["subjects"] == 2
+    assert table["paper"]["on"]["t_f"] == [26.88, 5.21]
+    rows = (out / "subjects.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 4
+    assert "Table I" in (out / "table.md").read_text()
+    subj = {r.split(",")[0] for r in rows[1:]}
+    assert subj == {"0", "1"}
+    # both arms of a subject: the same operator (the draw index is the subject)
+    res_df = pd.read_parquet(out / "results.parquet")
+    on, off = res_df[res_df["point"] == 0].set_index("draw"), res_df[res_df["point"] == 1].set_index("draw")
+    assert (on["operator.delay_s"] == off["operator.delay_s"]).all()
+    assert (on["mean_feedback_force_N"] > 0).all() and (off["mean_feedback_force_N"] < 1e-9).all()
+    # resume: chunk 1 lost, chunk 0 kept (its file is not rewritten)
+    (out / "chunks" / "chunk_000001.parquet").unlink()
+    mtime0 = (out / "chunks" / "chunk_000000.parquet").stat().st_mtime_ns
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert (out / "chunks" / "chunk_000000.parquet").stat().st_mtime_ns == mtime0
+    assert (out / "subjects.csv").read_text().strip().splitlines() == rows
+    # another study in the same folder is refused with one line
+    res = CliRunner().invoke(app, [*args[:-2], "--seed", "5", "--out", str(out)])
+    assert res.exit_code == 2 and "holds a different sweep" in res.output
 
 
 def test_lanes_too_wide_for_the_device_refused_before_compute(tmp_path, monkeypatch):
@@ -260,5 +294,5 @@ def test_two_local_processes_through_jax_distributed(reference, tmp_path):
     for p in procs:
         _, err = p.communicate(timeout=600)
         assert p.returncode == 0, err[-3000:]
-    assert len(list((out / "chunks").glob("chunk_*.parquet"))) == 2  # one chunk per process
+    assert len(list((out / "chunks").glob("chunk_*.parquet"))) == 3  # chunks 0, 2 on process 0, chunk 1 on process 1
     pd.testing.assert_frame_equal(_results(out), reference, check_exact=True)

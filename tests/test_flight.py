@@ -35,7 +35,7 @@ def test_flight_with_10_percent_contact_offsets_within_bound(setup):
     assert not np.any(np.asarray(m.diverged))
     assert np.all(np.asarray(m.max_position_error_m) < BOUND), np.asarray(m.max_position_error_m)
     # a single vmapped lane equals the one-sample flight
-    m0, _ = fly(s, loop.Sample(offsets=np.asarray(off[0])), record=False)
+    m0, _ = fly(s, loop.Sample(offsets=np.asarray(off[0])))  # the nominal test's compiled program
     np.testing.assert_allclose(np.asarray(m.max_position_error_m)[0], float(m0.max_position_error_m), rtol=1e-9)
 
 

@@ -1,19 +1,17 @@
 """The teleoperated mission: completion, failure isolation in one vmapped batch,
 feedback on/off as a traced weight, gradients, and a CI-sized study."""
 
-import json
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 from cooptele.master import operator as op
 from cooptele.sim import mission as ms
 from cooptele.sim import cohort as ch
 
-from helpers import PAPER, paper_cfg, paper_setup
+from helpers import paper_cfg, paper_setup
 
 from pathlib import Path
 
@@ -98,40 +96,3 @@ def test_gradient_of_smooth_mission_loss_wrt_feedback_gain_and_kp_is_finite(worl
     g = np.asarray(jnp.stack(g))
     assert np.isfinite(float(val)) and np.all(np.isfinite(g)), g
     assert np.all(np.abs(g) > 0), g
-
-
-def test_study_cli_tiny_and_resumable(tmp_path):
-    """3 subjects in chunks of 2 on the batch engine; a lost chunk is recomputed alone and the
-    tables are unchanged; another study in the same folder is refused with one line."""
-    from cooptele.cli import app
-
-    out = tmp_path / "study"
-    args = ["study", str(ROOT / PAPER), "--subjects", "3", "--chunk", "2", "--lanes", "2", "--time-limit", "0.5",
-            "--out", str(out)]  # fmt: skip
-    res = CliRunner().invoke(app, args)
-    assert res.exit_code == 0, res.output
-    table = json.loads((out / "table.json").read_text())
-    assert table["ours"]["on"]["subjects"] == 3 and table["ours"]["off"]["subjects"] == 3
-    assert table["paper"]["on"]["t_f"] == [26.88, 5.21]
-    rows = (out / "subjects.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + 6
-    assert "Table I" in (out / "table.md").read_text()
-    subj = {r.split(",")[0] for r in rows[1:]}
-    assert subj == {"0", "1", "2"}
-    # both arms of a subject: the same operator (the draw index is the subject)
-    import pandas as pd
-
-    res_df = pd.read_parquet(out / "results.parquet")
-    on, off = res_df[res_df["point"] == 0].set_index("draw"), res_df[res_df["point"] == 1].set_index("draw")
-    assert (on["operator.delay_s"] == off["operator.delay_s"]).all()
-    assert (on["mean_feedback_force_N"] > 0).all() and (off["mean_feedback_force_N"] < 1e-9).all()
-    # resume: chunk 1 lost, chunk 0 kept (its file is not rewritten)
-    (out / "chunks" / "chunk_000001.parquet").unlink()
-    mtime0 = (out / "chunks" / "chunk_000000.parquet").stat().st_mtime_ns
-    res = CliRunner().invoke(app, args)
-    assert res.exit_code == 0, res.output
-    assert (out / "chunks" / "chunk_000000.parquet").stat().st_mtime_ns == mtime0
-    assert (out / "subjects.csv").read_text().strip().splitlines() == rows
-    # another study in the same folder is refused with one line
-    res = CliRunner().invoke(app, [*args[:-2], "--seed", "5", "--out", str(out)])
-    assert res.exit_code == 2 and "holds a different sweep" in res.output

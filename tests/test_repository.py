@@ -61,13 +61,13 @@ def test_readme_is_a_users_page():
 
 
 @pytest.mark.parametrize("name", BENCHMARKS)
-def test_benchmarks_are_importable_modules_with_help(name):
+def test_benchmarks_are_importable_modules_with_help(name, capsys):
     mod = importlib.import_module(f"experiments.{name}")
-    assert callable(mod.main)
-    p = subprocess.run([sys.executable, "-m", f"experiments.{name}", "--help"], cwd=ROOT,
-                       capture_output=True, text=True, timeout=120)
-    assert p.returncode == 0 and "usage:" in p.stdout, p.stderr[-2000:]
-    assert "--out" in p.stdout  # every benchmark writes its JSON where it is told
+    with pytest.raises(SystemExit) as e:
+        mod.main(["--help"])
+    out = capsys.readouterr().out
+    assert e.value.code == 0 and "usage:" in out
+    assert "--out" in out  # every benchmark writes its JSON where it is told
 
 
 def test_importing_cooptele_prints_nothing():

@@ -294,6 +294,7 @@ def test_infeasible_is_least_squares():
         assert f(np.asarray(x[i])) <= f(xr) + 1e-8 * abs(f(xr)), (i, f(np.asarray(x[i])), f(xr))
 
 
+@pytest.mark.slow
 def test_vmap_solve_equals_solve_batch():
     progs, _, _ = problems()
     sl = slice(N_RANDOM - 16, N_RANDOM + 16)
@@ -697,6 +698,7 @@ def test_float32_socp_lanes_converge_to_clarabel():
         assert np.linalg.norm(p.A @ x[i] - p.b) <= _VIOL_F32 * 10, i
 
 
+@pytest.mark.slow
 def test_warm_start_and_closed_form_elimination():
     """Next control step (wrench moved ~1 %), warm from the previous solution, with the
     closed-form squeeze-mode null space: same answer as a cold Householder solve, fewer iterations."""

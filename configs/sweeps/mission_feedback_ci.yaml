@@ -5,7 +5,7 @@ mode: mission
 time_limit: 0.5
 samples: 2
 seed: 0
-chunk: 4
+chunk: 2
 lanes: 2
 grid:
   feedback:

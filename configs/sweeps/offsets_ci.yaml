@@ -2,7 +2,7 @@
 name: offsets_ci
 base: ../paper.yaml
 overrides: {flight.duration: 1.0}
-samples: 8
+samples: 12
 seed: 0
 chunk: 4
 lanes: 2
