@@ -33,7 +33,7 @@ def test_paper_config_loads_with_the_papers_numbers():
         ({"vehicles": {"count": 2}}, "vehicles.count", "greater than or equal to 3"),
         ({"gains": {"kp": [1, 2, 3]}}, "gains.kp", "too few values"),
         ({"gains": {"kd": [1, 1, 1, 1, 1, -1]}}, "gains.kd", "> 0"),
-        ({"vehicles": {"mass": "heavy"}}, "vehicles.mass", "valid number"),
+        ({"vehicles": {"mass": "heavy"}}, "vehicles.mass", "expected a number"),
         ({"vehicle": {"mass": 1.0}}, "vehicle", "Extra inputs"),
         ({"object": {"shape": "torus"}}, "object.shape", "cylinder"),
         ({"object": {"shape": "box", "size": [0.3, 0.3]}}, "object.size", "takes 3 numbers"),

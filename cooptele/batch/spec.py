@@ -29,10 +29,7 @@ import math
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-import yaml
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Discriminator,
     Field,
     Tag,
@@ -41,7 +38,16 @@ from pydantic import (
     model_validator,
 )
 
-from cooptele.config.load import ConfigError, _format, _set_dotted, load_config, validate
+from cooptele.config.load import (
+    ConfigError,
+    _format,
+    _set_dotted,
+    read_scenario,
+    validate,
+)
+from cooptele.config.schema import ScenarioConfig
+from cooptele.config.strict import Strict as _Strict
+from cooptele.config.strict import read_yaml
 from cooptele.sim.episode import SERIES_FIELDS
 
 # Random axes act on traced leaves of FlightParams, per sample (no rebuild).
@@ -50,8 +56,6 @@ RANDOM_GAIN_PATHS = {"gains.epsilon": ("gains", "epsilon"), "gains.kp": ("gains"
                      "gains.k_omega": ("gains", "k_omega")}
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 class Scale(_Strict):
@@ -272,14 +276,10 @@ def _known_path(raw: dict, keys: list[str]) -> str | None:
 
 def load_sweep(path: str | Path, chunk: int | None = None, lanes: int | None = None) -> Sweep:
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such sweep file")
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from None
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: top level must be a mapping")
+    raw = read_yaml(path, "sweep")
+    if "base" not in raw and set(raw) & set(ScenarioConfig.model_fields):
+        raise ConfigError(f"{path}: this is a scenario file, not a sweep; fly it with `cooptele fly` or "
+                          "`cooptele mission`, or name it as the base: of a sweep")
     if chunk is not None:
         raw["chunk"] = chunk
     if lanes is not None:
@@ -291,8 +291,11 @@ def load_sweep(path: str | Path, chunk: int | None = None, lanes: int | None = N
     base_path = (path.parent / spec.base).resolve()
     if not base_path.is_file():
         raise ConfigError(f"base: no such scenario file {spec.base!r} (relative to {path.parent})")
-    base_raw = yaml.safe_load(base_path.read_text()) or {}
-    load_config(base_path)  # the base itself must be valid
+    try:
+        base_raw = read_scenario(base_path)
+        validate(base_raw)  # the base itself must be valid
+    except ConfigError as e:
+        raise ConfigError(f"base ({spec.base}): {str(e).splitlines()[0]}") from None
     for key in spec.overrides:
         if _known_path(json.loads(validate(base_raw).model_dump_json()), [key]) is not None:
             raise ConfigError(f"overrides.{key}: unknown parameter path in the scenario")
@@ -312,8 +315,7 @@ def study_sweep(config: str | Path, subjects: int, *, seed: int = 0, chunk: int 
     (draws), each at grid point 0 (the scenario's feedback) and point 1 (feedback off),
     contact offsets within the scenario's ``contacts.offset_fraction``."""
     path = Path(config)
-    load_config(path)  # the scenario itself must be valid
-    base_raw = yaml.safe_load(path.read_text()) or {}
+    base_raw = read_scenario(path)
     base = validate(base_raw, overrides)
     body = {"base": str(path.resolve()), "overrides": dict(overrides or {}), "samples": subjects, "seed": seed,
             "chunk": chunk, "lanes": lanes, "name": "study", "mode": "mission", "time_limit": time_limit,

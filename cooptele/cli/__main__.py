@@ -2,6 +2,6 @@
 
 import sys
 
-from cooptele.cli import app
+from cooptele.cli import main
 
-sys.exit(app())
+sys.exit(main())

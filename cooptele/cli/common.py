@@ -10,7 +10,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 
 from cooptele.errors import ConfigError
 
-err = Console(stderr=True)  # everything a command says goes to stderr; data go to files
+err = Console(stderr=True, soft_wrap=True)  # one message, one line; everything a command says goes to stderr; data go to files
 
 
 def fail(e: ConfigError) -> typer.Exit:
@@ -28,6 +28,17 @@ def load(config: Path, overrides: list[str] | None):
         return load_config(config, parse_overrides(overrides))
     except ConfigError as e:
         raise fail(e) from None
+
+
+def prepare_out(out: Path) -> None:
+    """Create the output folder, or exit 2 with one line saying why it cannot be."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise fail(ConfigError(f"--out {out}: exists and is not a folder"))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise fail(ConfigError(f"--out {out}: cannot create the folder ({e.strerror or e})")) from None
 
 
 def progress():

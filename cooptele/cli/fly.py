@@ -14,7 +14,7 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from cooptele.cli.common import err, load, progress
+from cooptele.cli.common import err, load, prepare_out, progress
 
 
 class Offsets(str, Enum):
@@ -28,8 +28,8 @@ def fly(
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("runs/flight"),
     overrides: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=VALUE override, repeatable")] = None,
     offsets: Annotated[Offsets, typer.Option(help="true contact offsets")] = Offsets.config,
-    seed: Annotated[int, typer.Option(help="PRNG seed for --offsets random")] = 0,
-    chunk: Annotated[float, typer.Option(help="s of simulated time per progress update")] = 4.0,
+    seed: Annotated[int, typer.Option(min=0, help="PRNG seed for --offsets random")] = 0,
+    chunk: Annotated[float, typer.Option(min=0.01, max=600, help="s of simulated time per progress update")] = 4.0,
     figures: Annotated[bool, typer.Option(help="write the figures")] = True,
 ) -> None:
     """Fly one sample of a scenario and write trajectory, metrics and figures."""
@@ -45,7 +45,7 @@ def fly(
     from cooptele.sim import build, loop
     from cooptele.sim import metrics as mx
 
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out(out)
     s = build.setup(cfg)
     n = cfg.vehicles.count
     if offsets == Offsets.random:

@@ -14,7 +14,7 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from cooptele.cli.common import err, load, progress
+from cooptele.cli.common import err, load, prepare_out, progress
 
 
 def _setup(config: Path, overrides, time_limit):
@@ -35,9 +35,9 @@ def mission(
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("runs/mission"),
     overrides: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=VALUE override, repeatable")] = None,
     feedback: Annotated[bool, typer.Option("--feedback/--no-feedback", help="haptic feedback on the master")] = True,
-    seed: Annotated[Optional[int], typer.Option(help="draw the subject, its noise and the contact offsets from this seed; default: the mean subject, nominal contacts, noise key 0")] = None,
-    time_limit: Annotated[Optional[float], typer.Option(help="s, mission time limit (default: flight.duration)")] = None,
-    chunk: Annotated[float, typer.Option(help="s of simulated time per progress update")] = 5.0,
+    seed: Annotated[Optional[int], typer.Option(min=0, help="draw the subject, its noise and the contact offsets from this seed; default: the mean subject, nominal contacts, noise key 0")] = None,
+    time_limit: Annotated[Optional[float], typer.Option(min=0.01, max=3600, help="s, mission time limit (default: flight.duration)")] = None,
+    chunk: Annotated[float, typer.Option(min=0.01, max=600, help="s of simulated time per progress update")] = 5.0,
     figures: Annotated[bool, typer.Option(help="write the figures")] = True,
 ) -> None:
     """Fly the teleoperated mission with one surrogate operator."""
@@ -59,7 +59,7 @@ def mission(
     else:
         c = ch.draw_cohort(cfg, mp, 1, seed)
         subject, sample, key = ch.take(c.subject, 0), ch.take(c.sample, 0), c.key[0]
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out(out)
     start = jax.jit(ms.mission_start)
     advance = jax.jit(ms.mission_advance, static_argnames="record")
     t_c = s.t_control

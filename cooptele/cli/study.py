@@ -20,20 +20,20 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from cooptele.cli.common import err, fail, load
+from cooptele.cli.common import err, fail, load, prepare_out
 from cooptele.cli.sweep import SweepProgress
 from cooptele.errors import ConfigError
 
 
 def study(
     config: Annotated[Path, typer.Argument(help="scenario YAML, e.g. configs/mission.yaml")],
-    subjects: Annotated[int, typer.Option("--subjects", "-n", help="number of surrogate operators")] = 32,
+    subjects: Annotated[int, typer.Option("--subjects", "-n", min=1, max=10_000_000, help="number of surrogate operators")] = 32,
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder (resumes if it holds this study)")] = Path("runs/study"),
     overrides: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=VALUE override, repeatable")] = None,
-    seed: Annotated[int, typer.Option(help="population seed")] = 0,
-    chunk: Annotated[int, typer.Option(help="missions per stored chunk")] = 64,
-    lanes: Annotated[int, typer.Option(help="compiled vmap width")] = 16,
-    time_limit: Annotated[Optional[float], typer.Option(help="s, mission time limit (default: flight.duration)")] = None,
+    seed: Annotated[int, typer.Option(min=0, help="population seed")] = 0,
+    chunk: Annotated[int, typer.Option(min=1, max=1_048_576, help="missions per stored chunk")] = 64,
+    lanes: Annotated[int, typer.Option(min=1, max=1_048_576, help="compiled vmap width")] = 16,
+    time_limit: Annotated[Optional[float], typer.Option(min=0.01, max=3600, help="s, mission time limit (default: flight.duration)")] = None,
 ) -> None:
     """A population flown with and without haptic feedback, beside the paper's Table I."""
     load(config, overrides)  # a bad scenario or override: one line per mistake, before anything else
@@ -49,6 +49,7 @@ def study(
                          overrides=parse_overrides(overrides))
     except ConfigError as e:
         raise fail(e) from None
+    prepare_out(out)
     jax.config.update("jax_enable_x64", sw.base.precision == "float64")
     cols = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
             TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn())

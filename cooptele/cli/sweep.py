@@ -10,7 +10,7 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from cooptele.cli.common import err, fail
+from cooptele.cli.common import err, fail, prepare_out
 
 
 class SweepProgress:
@@ -29,11 +29,11 @@ class SweepProgress:
 def sweep(
     sweep_file: Annotated[Path, typer.Argument(help="sweep YAML, e.g. configs/sweeps/offsets_mc.yaml")],
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder (resumes if it holds this sweep)")],
-    chunk: Annotated[Optional[int], typer.Option(help="samples per stored chunk (overrides the file)")] = None,
-    lanes: Annotated[Optional[int], typer.Option(help="compiled vmap width (overrides the file)")] = None,
+    chunk: Annotated[Optional[int], typer.Option(min=1, max=1_048_576, help="samples per stored chunk (overrides the file)")] = None,
+    lanes: Annotated[Optional[int], typer.Option(min=1, max=1_048_576, help="compiled vmap width (overrides the file)")] = None,
     coordinator: Annotated[Optional[str], typer.Option(help="multi-host: coordinator host:port (jax.distributed)")] = None,
-    num_processes: Annotated[int, typer.Option(help="multi-host: number of processes")] = 1,
-    process_id: Annotated[int, typer.Option(help="multi-host: this process's index")] = 0,
+    num_processes: Annotated[int, typer.Option(min=1, help="multi-host: number of processes")] = 1,
+    process_id: Annotated[int, typer.Option(min=0, help="multi-host: this process's index")] = 0,
 ) -> None:
     """Run a sweep / Monte Carlo batch; killed runs resume with the same command."""
     import jax
@@ -49,6 +49,7 @@ def sweep(
         sw = load_sweep(sweep_file, chunk, lanes)
     except ConfigError as e:
         raise fail(e) from None
+    prepare_out(out)
     jax.config.update("jax_enable_x64", sw.base.precision == "float64")
     cols = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
             TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn())

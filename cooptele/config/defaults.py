@@ -8,7 +8,12 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from cooptele.config.master_schema import EnvironmentConfig, FeedbackConfig, MasterConfig, OperatorConfig
+from cooptele.config.master_schema import (
+    EnvironmentConfig,
+    FeedbackConfig,
+    MasterConfig,
+    OperatorConfig,
+)
 from cooptele.master.device import DeviceParams
 from cooptele.master.feedback import FeedbackParams
 from cooptele.master.operator import OperatorPopulation

@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import ValidationError
 
 from cooptele.config.schema import ScenarioConfig
+from cooptele.config.strict import parse_value, read_yaml
 from cooptele.errors import ConfigError
 from cooptele.model.geometry import check_grasp
 
@@ -52,7 +52,7 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
         key, sep, raw = item.partition("=")
         if not sep or not key:
             raise ConfigError(f"override '{item}': expected KEY=VALUE, e.g. gains.epsilon=0.5")
-        out[key.strip()] = yaml.safe_load(raw)
+        out[key.strip()] = parse_value(raw)
     return out
 
 
@@ -69,15 +69,21 @@ def validate(raw: dict, overrides: dict[str, Any] | None = None) -> ScenarioConf
     return cfg
 
 
+# Keys that mark a sweep file (configs/sweeps/) rather than a scenario.
+SWEEP_KEYS = frozenset({"base", "samples", "grid", "random", "lanes", "chunk", "mode", "timeseries", "time_limit"})
+
+
+def read_scenario(path: str | Path) -> dict[str, Any]:
+    """A scenario file's raw mapping: refused with one line if it is not a readable YAML
+    mapping, or if it is a sweep file."""
+    raw = read_yaml(path, "scenario")
+    sweep_keys = sorted(SWEEP_KEYS & set(raw))
+    if "base" in raw or "samples" in raw:
+        raise ConfigError(f"{path}: this is a sweep file (it has {', '.join(sweep_keys)}), not a scenario; "
+                          "run it with `cooptele sweep`")
+    return raw
+
+
 def load_config(path: str | Path, overrides: dict[str, Any] | None = None) -> ScenarioConfig:
     """Read a YAML scenario; raise ConfigError (one line per problem) if it is not flyable."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such config file")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from None
-    if raw is not None and not isinstance(raw, dict):
-        raise ConfigError(f"{path}: top level must be a mapping of sections")
-    return validate(raw or {}, overrides)
+    return validate(read_scenario(path), overrides)

@@ -11,8 +11,9 @@ import math
 from typing import Literal
 
 import jax.numpy as jnp
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
+from cooptele.config.strict import Strict as _Strict
 from cooptele.master.device import DeviceParams
 from cooptele.master.feedback import FeedbackParams
 from cooptele.master.operator import (
@@ -27,8 +28,6 @@ from cooptele.scenario.collision import Environment
 Vec3 = tuple[float, float, float]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 def _f(x) -> jnp.ndarray:

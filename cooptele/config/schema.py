@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
 from cooptele.allocation import SOLVERS
 from cooptele.config.master_schema import (
@@ -19,14 +19,13 @@ from cooptele.config.master_schema import (
     MasterConfig,
     OperatorConfig,
 )
+from cooptele.config.strict import Strict as _Strict
 from cooptele.model import shapes
 
 Vec3 = tuple[float, float, float]
 Vec6 = tuple[float, float, float, float, float, float]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 class ObjectConfig(_Strict):
@@ -37,7 +36,7 @@ class ObjectConfig(_Strict):
         (0.12, 0.30),
         description="m; cylinder: (radius, height); box: (x, y, z) full lengths; sphere: (radius,)",
     )
-    mass: float = Field(2.4, gt=0, description="kg")
+    mass: float = Field(2.4, gt=0, le=1000, description="kg")
     inertia: Vec3 | None = Field(
         None, description="kg m^2, principal moments about the CoM; default: uniform solid"
     )
@@ -67,7 +66,7 @@ class VehicleConfig(_Strict):
     """One quadrotor (all n are identical)."""
 
     count: int = Field(3, ge=3, le=12, description="n; at least 3 for a rank-6 grasp")
-    mass: float = Field(0.7, gt=0, description="kg, including the adhesive tool (paper Sec. IV)")
+    mass: float = Field(0.7, gt=0, le=100, description="kg, including the adhesive tool (paper Sec. IV)")
     inertia: Vec3 = Field((0.005, 0.005, 0.009), description="kg m^2, principal moments")
     arm_length: float = Field(0.17, gt=0, description="m, CoM to rotor axis ('+' layout)")
     rotor_radius: float = Field(0.06, gt=0, description="m, propeller disc radius")
@@ -126,7 +125,7 @@ class ContactsConfig(_Strict):
     heights: float | tuple[float, ...] = Field(
         0.0, description="m, height of each contact above the object CoM (object frame)"
     )
-    tool_length: float = Field(0.25, gt=0, description="m, contact point to spherical joint, along the normal")
+    tool_length: float = Field(0.25, gt=0, le=5.0, description="m, contact point to spherical joint, along the normal")
     offset_fraction: float = Field(
         0.10, ge=0, le=0.5, description="max contact offset as a fraction of the object size"
     )

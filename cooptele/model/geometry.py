@@ -147,9 +147,18 @@ def half_height(cfg) -> float:
     return shapes.get(cfg.object.shape).half_height(cfg.object.size)
 
 
+def _joint_gap(cfg, tool_length) -> float:
+    """Smallest distance between two vehicles' joints with the nominal contacts and this tool length."""
+    az, h = layout(cfg)
+    o = cfg.object
+    r = np.asarray(make_grasp(o.shape, o.size, az, h, tool_length).r)
+    return float((np.linalg.norm(r[:, None] - r[None], axis=-1) + np.eye(len(r)) * 1e9).min())
+
+
 def check_grasp(cfg) -> None:
-    """Refuse a layout that cannot be flown: rank(G) < 6, contacts off the surface,
-    vehicles whose rotor discs overlap. Raises ConfigError naming the key."""
+    """Refuse a layout that cannot be flown: contacts off the surface, rank(G) < 6,
+    vehicles whose rotor discs overlap (saying which tool length would do). Raises
+    ConfigError naming the key."""
     az, h = layout(cfg)
     hh = half_height(cfg)
     limit = 0.95 * hh
@@ -158,18 +167,30 @@ def check_grasp(cfg) -> None:
             f"contacts.heights: each must lie within ±{limit:.3g} m of the CoM on this {cfg.object.shape} (got {h.tolist()})"
         )
     g = grasp_from_config(cfg, offsets=np.zeros((cfg.vehicles.count, 2)))
-    sv = np.linalg.svd(np.asarray(grasp_matrix(g.r)), compute_uv=False)
+    r = np.asarray(g.r)
+    # rank of the grasp matrix of the joints relative to their centroid, scaled to unit size:
+    # a property of the layout, not of its size
+    d = r - r.mean(0)
+    sv = np.linalg.svd(np.asarray(grasp_matrix(d / max(np.abs(d).max(), 1e-12))), compute_uv=False)
     if sv[-1] < 1e-6 * sv[0]:
         rank = int(np.sum(sv > 1e-6 * sv[0]))
         raise ConfigError(
             f"contacts: grasp matrix (3) has rank {rank} < 6 (the spherical joints are collinear); "
             "spread contacts.azimuths_deg or contacts.heights"
         )
-    r = np.asarray(g.r)
     reach = cfg.vehicles.arm_length + cfg.vehicles.rotor_radius
-    dist = np.linalg.norm(r[:, None] - r[None], axis=-1) + np.eye(len(r)) * 1e9
-    if dist.min() < 2 * reach:
+    gap = _joint_gap(cfg, cfg.contacts.tool_length)
+    if gap < 2 * reach:
+        hint = "spread the contacts (contacts.azimuths_deg, contacts.heights) or use a larger object"
+        longest = 5.0  # the schema's bound on contacts.tool_length
+        if _joint_gap(cfg, longest) >= 2 * reach:
+            lo, hi = cfg.contacts.tool_length, longest
+            for _ in range(40):  # the gap grows with the tool length: bisection
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if _joint_gap(cfg, mid) >= 2 * reach else (mid, hi)
+            hint = (f"with {cfg.vehicles.count} vehicles on this object use contacts.tool_length >= {hi:.3f} m, "
+                    f"or {hint}")
         raise ConfigError(
-            f"contacts: two vehicles' rotor discs overlap (joints {dist.min():.3f} m apart < 2 x "
-            f"(arm_length + rotor_radius) = {2 * reach:.3f} m); spread the contacts or lengthen contacts.tool_length"
+            f"contacts: two vehicles' rotor discs overlap (joints {gap:.3f} m apart < 2 x "
+            f"(arm_length + rotor_radius) = {2 * reach:.3f} m); {hint}"
         )
