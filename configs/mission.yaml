@@ -57,7 +57,7 @@ feedback:                   # (21)-(26), each term switchable
   tracking: {enabled: true, k_1: [6, 6, 6], k_2: [1, 1, 1], sign: resist}
 environment:
   ground_z: -1.0
-  boxes: [{center: [-2.0, 0.0, 0.0], size: [3.0, 6.0, 3.0]}]
+  boxes: [{center: [-2.1, 0.0, 0.5], size: [3.0, 6.0, 3.0]}]   # on the ground, face 0.6 m from the start
   start: [0.0, 0.0, 0.0]
   target: [-7.0, 0.0, 0.0]
   completion_radius: 0.12

@@ -26,6 +26,15 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
+def save_figure(fig, path, **kwargs) -> None:
+    """A matplotlib figure as a PNG written whole (``fig.savefig`` into memory, then atomic)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", **kwargs)
+    atomic_write_bytes(Path(path), buf.getvalue())
+
+
 def write_json(path, obj, indent: int = 2, label: str = "") -> None:
     """A benchmark's or experiment's JSON report at ``path`` (folders made, written whole);
     prints ``wrote path`` (+ ``label``)."""

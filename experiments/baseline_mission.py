@@ -36,7 +36,7 @@ TOOL_ROD_RADIUS = 0.008  # cooptele.sim.mission
 TOOL_SPHERES = 4
 HOLD_RADIUS = 0.1  # cooptele.master.operator._HOLD_RADIUS
 
-INCOMPLETE, COMPLETED, COLLIDED, DIVERGED = 0, 1, 2, 3  # mission.Outcome
+TIMED_OUT, COMPLETED, COLLIDED, DIVERGED = 0, 1, 2, 3  # cooptele.sim.metrics.Outcome
 
 
 # --------------------------------------------------------------------------- inputs
@@ -479,7 +479,7 @@ def _finalize(a, flight: bl.Acc, fp: bl.Plan, M) -> dict:
     flown = a["ticks"] * dt
     flown_safe = max(flown, dt)
     outcome = (COMPLETED if a["completed"] else COLLIDED if a["collided"] else
-               DIVERGED if a["diverged"] else INCOMPLETE)  # fmt: skip
+               DIVERGED if a["diverged"] else TIMED_OUT)  # fmt: skip
     T = M.env.temperature
     return dict(
         outcome=outcome, completed=a["completed"], t_f_s=a["t_f"], collided=a["collided"],

@@ -175,9 +175,12 @@ def jax_mission(mission_world):
 
 def _cases(mission_world):
     cfg, s, mp, subj = mission_world
-    # The paper's box moved 1 cm toward the team (which starts 1.5 cm from its +x face), and
+    # The paper's box 1 cm nearer the team (which starts 1.5 cm from its +x face), and
     # a subject whose route runs straight at it: the team touches it within the time limit.
-    near = mp.replace(env=mp.env.replace(box_center=mp.env.box_center + jnp.array([0.01, 0.0, 0.0])))
+    # (the mission's box stands 10 cm further off than the paper's: 11 cm nearer; the start
+    # margin off, as the baseline has none)
+    near = mp.replace(env=mp.env.replace(box_center=mp.env.box_center + jnp.array([0.11, 0.0, 0.0]),
+                                         start_clearance=jnp.asarray(0.0)))
     at_box = subj.replace(waypoints=jnp.stack([mp.env.start, jnp.array([-1.0, 0.0, 0.0]),
                                                jnp.array([-1.5, 0.0, 0.0]), mp.env.target]))  # fmt: skip
     return {"default": (mp, subj), "into_box": (near, at_box)}
@@ -197,7 +200,7 @@ def test_mission_baseline_agrees_with_jax(mission_world, jax_mission, case):
     met_c, log_c = bm.MissionFlyer(plan).fly(off, bm.subject_dict(subj), noise, record=True)
 
     k = log_c["qpos"].shape[0]  # the baseline stops when the mission ends (JAX flies on frozen)
-    assert k == mp.periods or met_c["outcome"] != ms.Outcome.INCOMPLETE
+    assert k == mp.periods or met_c["outcome"] != ms.Outcome.TIMED_OUT
     err = np.abs(log_c["qpos"] - qpos_j[:k]).max()
     print(f"{case}: outcome {ms.Outcome(met_c['outcome']).name}, {k} periods, max |dqpos| {err:.2e}, "
           f"min clearance {met_c['min_clearance_m']:.4f} m")

@@ -110,7 +110,9 @@ def test_resume_after_kill_equals_uninterrupted_run(reference, tmp_path):
     assert [d.name for d in done] == [chunk_path(out, i).name for i in (0, 1)]
     # a corrupt chunk left behind is detected and redone (the resume in process: one import less)
     chunk_path(out, 2).write_bytes(b"not parquet")
-    pd.testing.assert_frame_equal(run(load_sweep(CI_SWEEP), out), reference, check_exact=True)
+    notes = []
+    pd.testing.assert_frame_equal(run(load_sweep(CI_SWEEP), out, log=notes.append), reference, check_exact=True)
+    assert notes == ["chunks/chunk_000002.parquet: unreadable (ArrowInvalid); recomputed"], notes
     pd.testing.assert_frame_equal(_results(out), reference, check_exact=True)
 
 
@@ -219,7 +221,7 @@ def test_mission_sweep_flies_the_operator_population_with_feedback_on_and_off(tm
         assert (on[col] == off[col]).all(), col  # common random numbers
     assert (on["operator.delay_s"].nunique() == 2) and np.all(on["operator.delay_s"] > 0.1)
     assert np.all(on["mean_feedback_force_N"] > 0.1) and np.all(off["mean_feedback_force_N"] < 1e-9)
-    assert set(res["outcome"]) == {"INCOMPLETE"} and res["failed"].all()  # 0.5 s: nobody is there yet
+    assert set(res["outcome"]) == {"TIMED_OUT"} and res["failed"].all()  # 0.5 s: nobody is there yet
     summ = pd.read_csv(tmp_path / "m" / "summary.csv")
     assert {"completed_rate", "collided_rate", "timed_out_rate", "t_f_s.mean"} <= set(summ.columns)
     assert list(summ["timed_out_rate"]) == [1.0, 1.0]

@@ -35,7 +35,7 @@ def test_mission_writes_the_haptic_side_too(tmp_path):
                                    "--time-limit", "0.5", "--chunk", "0.5"])
     assert res.exit_code == 0, res.output
     met = json.loads((out / "metrics.json").read_text())
-    assert met["outcome"] == "INCOMPLETE" and met["time_limit_s"] == 0.5
+    assert met["outcome"] == "TIMED_OUT" and met["time_limit_s"] == 0.5
     assert met["mean_hand_force_N"] > 0
     traj = np.load(out / "trajectory.npz")
     assert traj["h_x_m"].shape == (50, 3) and traj["p"].shape == (50, 3)

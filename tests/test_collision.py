@@ -11,7 +11,8 @@ from cooptele.config.master_schema import EnvironmentConfig
 from cooptele.model.shapes import box, cylinder, sphere
 from cooptele.scenario import collision as co
 
-ENV = defaults.paper_environment()  # box x in [-3.5, -0.5], y in [-3, 3], z in [-1.5, 1.5]; ground -1
+# the paper's literal box: x in [-3.5, -0.5], y in [-3, 3], z in [-1.5, 1.5]; ground -1
+ENV = defaults.paper_environment(box_center=[[-2.0, 0.0, 0.0]])
 C, H = ENV.box_center[0], ENV.box_half[0]
 
 
@@ -173,9 +174,11 @@ def test_line_of_sight():
 def test_environment_config():
     e = EnvironmentConfig().to_params()
     np.testing.assert_allclose(e.box_half, [[1.5, 3.0, 1.5]])
-    np.testing.assert_allclose(e.box_center, ENV.box_center)
-    assert float(e.ground_z) == -1.0 and float(e.completion_radius) == 0.12
-    for a, b in zip(jax.tree.leaves(e), jax.tree.leaves(ENV)):
+    # the mission's box stands on the ground, its face 0.6 m from the start (docs/modeling.md)
+    np.testing.assert_allclose(e.box_center, [[-2.1, 0.0, 0.5]])
+    assert float(e.box_center[0, 2] - e.box_half[0, 2]) == float(e.ground_z) == -1.0
+    assert float(e.completion_radius) == 0.12 and float(e.start_clearance) == 0.02
+    for a, b in zip(jax.tree.leaves(e), jax.tree.leaves(defaults.paper_environment())):
         np.testing.assert_allclose(a, b)
     with pytest.raises(pydantic.ValidationError):
         EnvironmentConfig(target=(-2.0, 0.0, 0.0))  # inside the box

@@ -65,7 +65,7 @@ def test_one_batch_completes_fails_and_switches_feedback_by_its_weights(world):
     assert 0.0 < float(met.collision_time_s[1]) < 10.0
     assert ms.obstacle_names(cfg)[int(met.collision_obstacle[1])] == "box0"
     point = np.asarray(met.collision_point_m[1])
-    box_face_x = -2.0 + 1.5
+    box_face_x = float(mp.env.box_center[0, 0] + mp.env.box_half[0, 0])  # the +x face
     assert abs(point[0] - box_face_x) < 0.1 and abs(point[1]) < 3.0, point
     assert ms.part_names(cfg)[int(met.collision_part[1])]  # a named part
     assert float(met.min_clearance_m[1]) <= 0.0
@@ -96,3 +96,38 @@ def test_gradient_of_smooth_mission_loss_wrt_feedback_gain_and_kp_is_finite(worl
     g = np.asarray(jnp.stack(g))
     assert np.isfinite(float(val)) and np.all(np.isfinite(g)), g
     assert np.all(np.abs(g) > 0), g
+
+
+def test_the_default_mission_starts_clear_with_10_and_15_percent_offsets():
+    """Every draw of 10 % contact offsets and at least 99.9 % of 15 % ones start at least
+    environment.start_clearance from the box and the ground (4000 draws each)."""
+    from cooptele.config import load_config
+    from cooptele.model.geometry import sample_offsets
+    from cooptele.sim import build
+    from cooptele.sim.plant import Sample
+
+    cfg = load_config(ROOT / "configs" / "mission.yaml")
+    s, mp = build.setup(cfg, 0.1), ms.mission_params(cfg, 0.1)
+    subj = _mean_subject(cfg, mp)
+    d0 = jax.jit(jax.vmap(lambda off: ms.mission_start(s.model, s.params, mp, Sample(offsets=off), subj,
+                                                       jax.random.PRNGKey(0))[1].source.mis.start_clearance))
+    for frac, need in ((0.10, 1.0), (0.15, 0.999)):
+        keys = jax.random.split(jax.random.PRNGKey(7), 4000)
+        off = jax.vmap(lambda k: sample_offsets(k, 3, frac * cfg.object.characteristic_size))(keys)
+        clear = np.asarray(d0(off)) >= float(mp.env.start_clearance)
+        assert clear.mean() >= need, (frac, clear.mean())
+
+
+def test_an_invalid_start_is_flagged_and_does_not_fly(world):
+    """A box 0.5 m nearer: every team starts inside its clearance margin: INVALID_START, no
+    tick flown, no collision counted; the batch runner returns at once."""
+    cfg, s = world
+    mp = ms.mission_params(cfg, time_limit=40.0)  # the shapes of the batch above: one compiled program
+    near = mp.replace(env=mp.env.replace(box_center=mp.env.box_center + jnp.array([0.5, 0.0, 0.0])))
+    good = _mean_subject(cfg, near)
+    cohort = ch.Cohort(sample=_rows([s.sample()] * 4), subject=_rows([good] * 4),
+                       key=jnp.stack([jax.random.PRNGKey(i) for i in range(4)]))
+    met = jax.device_get(ch.BatchRunner(s, near, segment=1000).run(cohort, ch.stack_feedback([near.feedback] * 4)))
+    assert all(ms.Outcome(int(o)) == ms.Outcome.INVALID_START for o in met.outcome)
+    assert np.all(met.invalid_start) and not np.any(met.collided) and np.all(met.flown_time_s == 0.0)
+    assert np.all(met.start_clearance_m < float(near.env.start_clearance))

@@ -54,11 +54,12 @@ def test_mean_subject_and_routes():
     s = op.mean_subject(POP)
     assert op.ROUTES[int(s.route)] == "right"  # likeliest by default
     assert float(s.delay) == pytest.approx(0.2)
-    # Route corners keep the margin (1 m) from the box faces: right route at y = -4.
-    np.testing.assert_allclose(s.waypoints[1], [0.5, -4.0, 0.0])
-    np.testing.assert_allclose(s.waypoints[2], [-4.5, -4.0, 0.0])
+    # Route corners keep the margin (1 m) from the box faces (x in [-3.6, -0.6], y in [-3, 3],
+    # top at z = 2): the right route at y = -4.
+    np.testing.assert_allclose(s.waypoints[1], [0.4, -4.0, 0.0])
+    np.testing.assert_allclose(s.waypoints[2], [-4.6, -4.0, 0.0])
     over = op.mean_subject(POP, route=0)
-    np.testing.assert_allclose(over.waypoints[1], [0.5, 0.0, 2.5])
+    np.testing.assert_allclose(over.waypoints[1], [0.4, 0.0, 3.0])
 
 
 def test_population_config_validation():

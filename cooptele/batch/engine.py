@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -31,6 +32,7 @@ from cooptele.errors import ConfigError
 from cooptele.master import operator as op
 from cooptele.model.geometry import sample_offsets
 from cooptele.sim import build, loop
+from cooptele.sim.metrics import Outcome
 from cooptele.sim import mission as ms
 
 _OPERATOR_STREAM = 1_000_003  # fold_in tag of the operator's keys (random axes use 0, 1, ...)
@@ -245,11 +247,12 @@ def frame(sweep: Sweep, g: np.ndarray, out) -> pd.DataFrame:
         else:
             cols[path if path.startswith("operator.") else f"random.{path}"] = x
     _metric_columns(cols, metrics, "")
+    cols["outcome"] = [Outcome(int(o)).name for o in np.asarray(metrics.outcome)]  # the verdict, by name
     if sweep.spec.mode == "mission":
-        cols["outcome"] = [ms.Outcome(int(o)).name for o in np.asarray(metrics.outcome)]
-        cols["failed"] = ~np.asarray(metrics.completed)  # collided, diverged or not there in time
+        # collided, diverged, out of the allocator's reach or not there in time; an invalid start is no failure
+        cols["failed"] = ~np.asarray(metrics.completed) & ~np.asarray(metrics.invalid_start)
     else:
-        cols["failed"] = np.asarray(metrics.diverged)
+        cols["failed"] = np.asarray(metrics.outcome) != Outcome.COMPLETED
     return pd.DataFrame(cols)
 
 
@@ -295,16 +298,28 @@ def versions() -> dict:
     return out
 
 
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
 def run(sweep: Sweep, out: Path, *, process_index: int = 0, process_count: int = 1,
-        progress=None, devices=None, merge_timeout: float = 86400.0) -> pd.DataFrame | None:
-    """Run (or resume) a sweep into ``out``; returns the merged results on the merging process."""
+        progress=None, devices=None, merge_timeout: float = 86400.0, log=None) -> pd.DataFrame | None:
+    """Run (or resume) a sweep into ``out``; returns the merged results on the merging process.
+
+    ``log``: where one-line notes go (a chunk found corrupt and recomputed); default stderr."""
     out = Path(out)
     manifest = {"name": sweep.spec.name, "fingerprint": sweep.fingerprint(), "total_samples": sweep.total,
                 "grid_points": sweep.n_points, "samples_per_point": sweep.spec.samples}
     store.check_manifest(out, manifest)
     chunk = sweep.spec.chunk
     todo = [(i, g) for i, g in chunks(sweep, chunk) if i % process_count == process_index]
-    missing = [(i, g) for i, g in todo if not _chunk_done(sweep, out, i, g)]
+    missing = []
+    for i, g in todo:
+        done_i, why = _chunk_state(sweep, out, i, g)
+        if not done_i:
+            missing.append((i, g))
+            if why:  # a repair is reported, never silent
+                (log or _stderr)(f"{store.chunk_path(out, i).relative_to(out)}: {why}; recomputed")
     engine = None
     done = sum(len(g) for _, g in todo) - sum(len(g) for _, g in missing)
     if progress is not None:
@@ -337,18 +352,25 @@ def _n_kept(sweep: Sweep) -> int:
     return build.control_steps(cfg) // sweep.spec.timeseries.every
 
 
-def _chunk_done(sweep: Sweep, out: Path, i: int, g: np.ndarray) -> bool:
-    if store.read_chunk(out, i, g) is None:
-        return False
+def _chunk_state(sweep: Sweep, out: Path, i: int, g: np.ndarray) -> tuple[bool, str]:
+    """(done, why not: "" for a chunk not written yet)."""
+    rows, why = store.chunk_state(out, i, g)
+    if rows is None:
+        return False, why
     ts = sweep.spec.timeseries
-    return ts is None or store.read_chunk(out, i, np.repeat(g, _n_kept(sweep)), "timeseries") is not None
+    if ts is None:
+        return True, ""
+    series, why = store.chunk_state(out, i, np.repeat(g, _n_kept(sweep)), "timeseries")
+    if series is not None:
+        return True, ""
+    return False, f"its time series {why}" if why else "its time series is missing"
 
 
 def merge(sweep: Sweep, out: Path) -> pd.DataFrame | None:
     """Concatenate all chunks (if all present) into results.parquet + summary."""
     parts, series = [], []
     for i, g in chunks(sweep, sweep.spec.chunk):
-        if not _chunk_done(sweep, out, i, g):
+        if not _chunk_state(sweep, out, i, g)[0]:
             return None
         parts.append(store.read_chunk(out, i, g))
         if sweep.spec.timeseries is not None:

@@ -36,18 +36,24 @@ def write_chunk(out: Path, index: int, frame: pd.DataFrame, kind: str = "chunks"
     os.replace(tmp, path)
 
 
-def read_chunk(out: Path, index: int, expect: np.ndarray, kind: str = "chunks") -> pd.DataFrame | None:
-    """The chunk's rows if present and intact (sample column == expect), else None."""
+def chunk_state(out: Path, index: int, expect: np.ndarray, kind: str = "chunks") -> tuple[pd.DataFrame | None, str]:
+    """(rows, "") of an intact chunk (its sample column == expect); (None, "") of one not written
+    yet; (None, why) of one that is there but unreadable or holds other samples."""
     path = chunk_path(out, index, kind)
     if not path.is_file():
-        return None
+        return None, ""
     try:
         frame = pd.read_parquet(path)
-    except Exception:  # noqa: BLE001 - any unreadable file is a corrupt chunk
-        return None
+    except Exception as e:  # noqa: BLE001 - any unreadable file is a corrupt chunk
+        return None, f"unreadable ({type(e).__name__})"
     if "sample" not in frame or not np.array_equal(frame["sample"].to_numpy(), expect):
-        return None
-    return frame
+        return None, "holds other samples"
+    return frame, ""
+
+
+def read_chunk(out: Path, index: int, expect: np.ndarray, kind: str = "chunks") -> pd.DataFrame | None:
+    """The chunk's rows if present and intact (sample column == expect), else None."""
+    return chunk_state(out, index, expect, kind)[0]
 
 
 def check_manifest(out: Path, manifest: dict) -> None:

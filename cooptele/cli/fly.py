@@ -84,15 +84,19 @@ def fly(
     table = Table(title=f"{cfg.name}: {s.steps * s.t_control:.1f} s flown in {wall:.1f} s wall")
     table.add_column("metric")
     table.add_column("value", justify="right")
-    for key in ("max_position_error_m", "tracking_performance_m", "max_attitude_error_deg",
-                "saturation_count", "max_rotor_thrust_N", "diverged"):
+    for key in ("outcome", "max_position_error_m", "tracking_performance_m", "max_attitude_error_deg",
+                "saturation_count", "max_rotor_thrust_N", "max_infeasible_run_s"):
         table.add_row(key, f"{met[key]:.4g}" if isinstance(met[key], float) else str(met[key]))
     for name, v in met["violation_fraction"].items():
         table.add_row(f"violated {name}", f"{v['value']:.3%}")
     err.print(table)
     for p in written:
         err.print(f"wrote {p}", highlight=False)
-    if met["diverged"]:
+    if met["outcome"] != "COMPLETED":  # say why the exit code is 1
+        why = (f"diverged at t = {met['diverged_time_s']:.2f} s (position error beyond "
+               f"flight.divergence_error = {cfg.flight.divergence_error:g} m)" if met["diverged"] else
+               f"the allocation was infeasible for {met['max_infeasible_run_s']:.2f} s in a row")
+        err.print(f"[red]verdict {met['outcome']}[/red]: {why}", highlight=False)
         raise typer.Exit(1)
 
 

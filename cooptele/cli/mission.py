@@ -14,7 +14,8 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from cooptele.cli.common import err, load, prepare_out, progress
+from cooptele.cli.common import err, fail, load, prepare_out, progress
+from cooptele.errors import ConfigError
 
 
 def _setup(config: Path, overrides, time_limit):
@@ -59,16 +60,21 @@ def mission(
     else:
         c = ch.draw_cohort(cfg, mp, 1, seed)
         subject, sample, key = ch.take(c.subject, 0), ch.take(c.sample, 0), c.key[0]
-    prepare_out(out)
     start = jax.jit(ms.mission_start)
     advance = jax.jit(ms.mission_advance, static_argnames="record")
     t_c = s.t_control
     per = max(1, int(round(chunk / t_c)))
     logs = []
     t0 = time.perf_counter()
+    ep, carry = start(s.model, s.params, mp, sample, subject, key)
+    if not bool(carry.active):  # an invalid start: refused before the flight, nothing written
+        d0 = float(carry.source.mis.start_clearance)
+        raise fail(ConfigError(f"environment: the team starts {d0:.3f} m from an obstacle, less than "
+                               f"environment.start_clearance = {float(mp.env.start_clearance):g} m; move "
+                               "initial.position or the boxes, or draw other contact offsets (--seed)"))
+    prepare_out(out)
     with progress() as bar:
         task = bar.add_task(f"mission {cfg.name} (first chunk compiles)", total=mp.periods, info="")
-        ep, carry = start(s.model, s.params, mp, sample, subject, key)
         for k0 in range(0, mp.periods, per):
             k1 = min(k0 + per, mp.periods)
             carry, log = advance(ep, carry, jnp.arange(k0, k1))

@@ -10,6 +10,7 @@ off at point 1; the same Parquet chunks, resume and fingerprint as every sweep),
 from __future__ import annotations
 
 import csv
+import io
 import json
 import sys
 import time
@@ -23,6 +24,7 @@ from rich.table import Table
 from cooptele.cli.common import err, fail, load, prepare_out
 from cooptele.cli.sweep import SweepProgress
 from cooptele.errors import ConfigError
+from cooptele.fileio import atomic_write_text
 
 
 def study(
@@ -56,9 +58,11 @@ def study(
     t0 = time.perf_counter()
     try:
         with Progress(*cols, console=err) as bar:
-            res = run(sw, out, progress=SweepProgress(bar, "study (missions, both arms)"))
+            prog = SweepProgress(bar, "study (missions, both arms)")
+            res = run(sw, out, progress=prog, log=lambda msg: err.print(f"[yellow]note[/yellow] {msg}", highlight=False))
     except ConfigError as e:
         raise fail(e) from None
+    err.print(prog.summary(), highlight=False)
     wall = time.perf_counter() - t0
     rows = study_rows(res)
     summary = summarise(rows)
@@ -66,13 +70,14 @@ def study(
     info = {"subjects": subjects, "seed": seed, "time limit s": round(sw.configs[0].flight.duration
                                                                       if time_limit is None else time_limit, 3),
             "wall s": round(wall, 1), "config": str(config)}  # fmt: skip
-    (out / "table.md").write_text(table_markdown(summary, command, info))
-    (out / "table.json").write_text(json.dumps({"command": command, "info": info, "paper": PAPER, "ours": summary},
-                                               indent=2))
-    with open(out / "subjects.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    atomic_write_text(out / "table.md", table_markdown(summary, command, info))
+    atomic_write_text(out / "table.json", json.dumps({"command": command, "info": info, "paper": PAPER, "ours": summary},
+                                                     indent=2))
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(out / "subjects.csv", buf.getvalue())
     mf.study_figure(rows, out / "study.png")
 
     table = Table(title=f"{subjects} subjects x (feedback on, off) in {wall:.0f} s wall")

@@ -14,16 +14,33 @@ from cooptele.cli.common import err, fail, prepare_out
 
 
 class SweepProgress:
-    """rich progress bar with samples per second and ETA."""
+    """rich progress bar with samples per second and ETA; remembers what was computed and
+    what was resumed, for the closing line."""
 
     def __init__(self, bar: Progress, name: str):
         self.bar, self.name, self.task = bar, name, None
+        self.resumed = self.computed = 0
+        self.seconds = 0.0
 
     def start(self, total: int, done: int) -> None:
-        self.task = self.bar.add_task(f"{self.name}", total=total, completed=done, rate="")
+        self.resumed = done
+        self.task = self.bar.add_task(f"{self.name}", total=total, completed=done,
+                                      rate=f"{done} resumed" if done else "")
 
     def advance(self, n: int, seconds: float) -> None:
+        self.computed += n
+        self.seconds += seconds
         self.bar.update(self.task, advance=n, rate=f"{n / max(seconds, 1e-9):,.0f} samples/s")
+
+    def summary(self) -> str:
+        """One line: computed samples and their throughput (compile included), resumed ones."""
+        parts = []
+        if self.computed:
+            parts.append(f"{self.computed} samples computed in {self.seconds:.1f} s "
+                         f"({self.computed / max(self.seconds, 1e-9):,.1f} samples/s, compile included)")
+        if self.resumed:
+            parts.append(f"{self.resumed} resumed from the chunks already written")
+        return "; ".join(parts) or "nothing to compute"
 
 
 def sweep(
@@ -56,10 +73,12 @@ def sweep(
     t0 = time.perf_counter()
     try:
         with Progress(*cols, console=err) as bar:
-            res = run(sw, out, process_index=process_id, process_count=num_processes,
-                      progress=SweepProgress(bar, sw.spec.name))
+            prog = SweepProgress(bar, sw.spec.name)
+            res = run(sw, out, process_index=process_id, process_count=num_processes, progress=prog,
+                      log=lambda msg: err.print(f"[yellow]note[/yellow] {msg}", highlight=False))
     except ConfigError as e:
         raise fail(e) from None
+    err.print(prog.summary(), highlight=False)
     if res is None:
         err.print(f"process {process_id}: chunks written to {out}; process 0 merges")
         return

@@ -152,7 +152,8 @@ class FeedbackConfig(_Strict):
 class BoxConfig(_Strict):
     """An axis-aligned box obstacle."""
 
-    center: Vec3 = Field((-2.0, 0.0, 0.0), description="m, world")
+    center: Vec3 = Field((-2.1, 0.0, 0.5), description="m, world (the mission's box: docs/modeling.md, "
+                         "'The mission's geometry')")
     size: Vec3 = Field((3.0, 6.0, 3.0), description="m, full lengths along x, y, z")
 
     @model_validator(mode="after")
@@ -177,6 +178,9 @@ class EnvironmentConfig(_Strict):
     clearance_temperature: float = Field(
         0.05, gt=0, le=1, description="m, soft-min temperature of the smooth clearance"
     )
+    start_clearance: float = Field(
+        0.02, ge=0, le=1, description="m, a team part closer than this to an obstacle at t = 0 is an invalid start"
+    )
 
     @model_validator(mode="after")
     def _geometry(self):
@@ -199,6 +203,7 @@ class EnvironmentConfig(_Strict):
             completion_radius=_f(self.completion_radius),
             camera=_f(self.camera),
             temperature=_f(self.clearance_temperature),
+            start_clearance=_f(self.start_clearance),
         )
 
 

@@ -10,6 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from cooptele.fileio import save_figure  # noqa: E402
+
 from cooptele.allocation.constraints import NAMES, UNITS  # noqa: E402
 from cooptele.model.geometry import grasp_from_config  # noqa: E402
 
@@ -41,7 +43,7 @@ def fig6(log, cfg, path: Path):
     h2, l2 = b2.get_legend_handles_labels()
     b.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -62,7 +64,7 @@ def fig7(log, path: Path):
         a.legend(loc="upper right", ncol=3, fontsize=8)
     ax[-1].set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -84,7 +86,7 @@ def fig8(log, cfg, path: Path):
     ax[-1, 0].set_xlabel("t [s]")
     ax[-1, 1].set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -101,7 +103,7 @@ def fig_margins(log, path: Path):
     ax[-1, 0].set_xlabel("t [s]")
     ax[-1, 1].set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

@@ -15,6 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from cooptele.fileio import save_figure  # noqa: E402
+
 
 def _active(log):
     """Samples up to the end of the mission (completion or failure)."""
@@ -58,7 +60,7 @@ def fig9(log, path: Path, feedback_on: bool = True):
     for x in ax[-1]:
         x.set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -77,7 +79,7 @@ def fig_operator(log, path: Path):
     ax[2].legend(loc="upper right", ncol=4, fontsize=8)
     ax[-1].set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -103,7 +105,7 @@ def fig_path3d(log, cfg, path: Path, metrics: dict | None = None):
         a.set(xlabel=f"{'xyz'[i]} [m]", ylabel=f"{'xyz'[j]} [m]", aspect="equal", title=f"object CoM path, {lab}")
         a.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -126,13 +128,13 @@ def study_figure(rows: list[dict], path: Path):
         if tf:
             ax[0].hist(tf, bins=30, alpha=0.5, color=color, label=f"feedback {arm}")
             ax[1].hist(tp, bins=30, alpha=0.5, color=color, label=f"feedback {arm}")
-    names = ["COMPLETED", "COLLIDED", "DIVERGED", "INCOMPLETE"]
+    names = ["COMPLETED", "COLLIDED", "DIVERGED", "INFEASIBLE_ALLOCATION", "TIMED_OUT"]
     w = 0.38
     for j, (arm, color) in enumerate((("on", "C0"), ("off", "C1"))):
         r = [x for x in rows if x["feedback"] == arm]
         frac = [sum(x["outcome"] == n for x in r) / max(len(r), 1) for n in names]
-        ax[2].bar(np.arange(4) + (j - 0.5) * w, frac, w, color=color, label=f"feedback {arm}")
-    ax[2].set_xticks(np.arange(4), [n.lower() for n in names])
+        ax[2].bar(np.arange(len(names)) + (j - 0.5) * w, frac, w, color=color, label=f"feedback {arm}")
+    ax[2].set_xticks(np.arange(len(names)), [n.lower().replace("_", "\n") for n in names])
     ax[0].set(xlabel="t_f [s]", ylabel="subjects", title="time to complete")
     ax[1].set(xlabel="(1/t_f) ∫|x~| dt [m]", title="tracking performance")
     ax[2].set(ylabel="fraction", title="outcome")
@@ -140,5 +142,5 @@ def study_figure(rows: list[dict], path: Path):
         if a.get_legend_handles_labels()[0]:
             a.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)

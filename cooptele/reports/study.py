@@ -8,6 +8,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from cooptele.batch.summary import wilson
+
 # The paper's Table I (10 subjects, HIL): failure fraction; mean (std) over successful trials.
 PAPER = {
     "on": {"failure": 0.10, "t_f": (26.88, 5.21), "tracking": (0.134, 0.038)},
@@ -16,17 +18,6 @@ PAPER = {
 
 
 # --------------------------------------------------------------------------- statistics
-
-
-def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95 % Wilson score interval of a proportion k/n."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    den = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, mid - half), min(1.0, mid + half))
 
 
 def bootstrap_mean(x, n_boot: int = 4000, seed: int = 0) -> tuple[float, float]:
@@ -41,10 +32,13 @@ def bootstrap_mean(x, n_boot: int = 4000, seed: int = 0) -> tuple[float, float]:
 
 def summarise(rows: list[dict]) -> dict:
     """Per arm: counts, failure (collision) rate with Wilson CI, t_f and tracking over
-    completed trials (mean, std, bootstrap CI of the mean); paired on-off differences."""
+    completed trials (mean, std, bootstrap CI of the mean); paired on-off differences.
+    Invalid starts (a team starting inside its clearance margin) are counted apart and
+    left out of every rate."""
     out = {}
     for arm in ("on", "off"):
-        r = [x for x in rows if x["feedback"] == arm]
+        everyone = [x for x in rows if x["feedback"] == arm]
+        r = [x for x in everyone if x["outcome"] != "INVALID_START"]
         n = len(r)
         col = sum(x["collided"] for x in r)
         comp = [x for x in r if x["completed"]]
@@ -59,10 +53,11 @@ def summarise(rows: list[dict]) -> dict:
 
         out[arm] = {
             "subjects": n,
+            "invalid_start": len(everyone) - n,
             "completed": len(comp),
             "collided": int(col),
             "diverged": int(sum(x["diverged"] for x in r)),
-            "incomplete_time_limit": int(sum(x["timed_out"] for x in r)),
+            "timed_out": int(sum(x["timed_out"] for x in r)),
             "failure_rate": col / n if n else None,
             "failure_ci95": list(wilson(col, n)),
             "not_completed_rate": (n - len(comp)) / n if n else None,
@@ -122,7 +117,7 @@ def table_markdown(summary: dict, command: str, info: dict) -> str:
     for arm in ("on", "off"):
         a = summary[arm]
         lines.append(f"feedback {arm}: {a['subjects']} subjects, {a['completed']} completed, {a['collided']} collided, "
-                     f"{a['diverged']} diverged, {a['incomplete_time_limit']} still flying at the time limit.")  # fmt: skip
+                     f"{a['diverged']} diverged, {a['timed_out']} still flying at the time limit, {a['invalid_start']} invalid starts (not counted).")  # fmt: skip
     p = summary["paired_on_minus_off"]
     lines.append("")
     lines.append(f"Paired (same subject completed both arms, n = {p['n']}), on − off: "

@@ -39,6 +39,7 @@ class Environment:
       completion_radius: ()  mission complete when ``|p_o - target| <`` this, m.
       camera: (3,)  position of the operator's single fixed camera, m.
       temperature: ()  soft-min temperature of ``d_soft``, m.
+      start_clearance: ()  a team starting closer than this to an obstacle is an invalid start, m.
     """
 
     ground_z: jax.Array
@@ -49,6 +50,7 @@ class Environment:
     completion_radius: jax.Array
     camera: jax.Array
     temperature: jax.Array
+    start_clearance: jax.Array
 
 
 @pytree_dataclass

@@ -88,7 +88,7 @@ class BatchRunner:
         s, mp = self.s, self.mp
         mpb = mp.replace(feedback=fbp)
         ep, carry = self._start(s.model, s.params, mpb, cohort.sample, cohort.subject, cohort.key)
-        for k0 in range(0, mp.periods, self.segment):
+        for k0 in range(0, mp.periods if bool(jnp.any(carry.active)) else 0, self.segment):
             k1 = min(k0 + self.segment, mp.periods)
             carry = self._adv(ep, carry, jnp.arange(k0, k1))
             if progress is not None:

@@ -8,6 +8,7 @@ either) and the tuner (``jax.grad`` through it). What differs is plugged in:
   act at every physics tick (the haptic master and its operator do; a scripted path
   does not). It is a pytree with three pure methods::
 
+      ready(state) -> bool                                 # may the sample start (a valid start)?
       reference(state, xs) -> PoseRef                      # at the control step
       tick(state, data, truth, tick, active) -> (state, still, log)   # every physics step
       end_period(before, after, keep, diverge, k) -> state  # once per period
@@ -137,7 +138,7 @@ def begin(model: mjx.Model, params: FlightParams, sample: plant.Sample, make_sou
     data = plant.init(m)
     source, src_state = make_source(grasp, data)
     carry = Carry(data=data, f_prev=chain.hover_allocation(params, plant.sense(data, grasp)),
-                  acc=mx.init(data.qpos.dtype), source=src_state, active=jnp.asarray(True))
+                  acc=mx.init(data.qpos.dtype), source=src_state, active=jnp.asarray(source.ready(src_state)))
     return Episode(model=m, params=params, grasp=grasp, source=source), carry
 
 
@@ -184,7 +185,7 @@ def period(ep: Episode, carry: Carry, k, xs):
     keep = ~diverge  # a diverged sample's state stays at the last healthy step
     ok = carry.active & healthy  # this period counts in the control-rate metrics
     acc = mx.update(carry.acc, ok, k, pos_err, att_err, chi, cmd.saturated, jnp.max(cmd.thrust),
-                    cmd.info.status != Status.CONVERGED, diverge)
+                    cmd.info.status != Status.CONVERGED, cmd.info.status == Status.INFEASIBLE, diverge)
     new = Carry(data=select(keep, d_end, d0), f_prev=jnp.where(ok, cmd.f_world, carry.f_prev), acc=acc,
                 source=src.end_period(carry.source, src_end, keep, diverge, k), active=act_end & keep)
     log = StepLog(

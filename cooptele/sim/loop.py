@@ -30,6 +30,9 @@ class ScriptedSource:
     """The reference source of a scripted path: ``xs`` = (p_d (3,), v_d (3,)) per control
     step, zero orientation; nothing happens between control steps."""
 
+    def ready(self, state):
+        return True
+
     def reference(self, state, xs):
         p_d, v_d = xs
         return PoseRef(p=p_d, v=v_d, R=jnp.eye(3, dtype=p_d.dtype), w=jnp.zeros(3, p_d.dtype))

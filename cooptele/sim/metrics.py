@@ -6,6 +6,8 @@ of the same quantities for the gradient tuner.
 
 from __future__ import annotations
 
+import enum
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,6 +16,27 @@ from cooptele.allocation.constraints import COUNT, NAMES, UNITS
 from cooptele.struct import pytree_dataclass
 
 VIOLATION_TOL = 1e-3  # N or N m: a margin chi above this counts as violated
+SUSTAINED_INFEASIBLE_S = 0.5  # s of consecutive INFEASIBLE allocations that make a verdict
+
+
+class Outcome(enum.IntEnum):
+    """How a sample ended: one verdict per sample (``Metrics.outcome``, ``MissionMetrics.outcome``).
+
+    TIMED_OUT: a mission still flying at its time limit. COMPLETED: the mission reached its
+    target, or the scripted flight flew its reference to the end. COLLIDED: a team part
+    touched an obstacle. DIVERGED: the position error left ``flight.divergence_error`` or
+    the state went non-finite. INVALID_START: the team started within
+    ``environment.start_clearance`` of an obstacle (not counted as a failure).
+    INFEASIBLE_ALLOCATION: the wrench was out of the allocator's reach for at least
+    ``SUSTAINED_INFEASIBLE_S`` in a row, and the sample did not complete.
+    """
+
+    TIMED_OUT = 0
+    COMPLETED = 1
+    COLLIDED = 2
+    DIVERGED = 3
+    INVALID_START = 4
+    INFEASIBLE_ALLOCATION = 5
 
 
 @pytree_dataclass
@@ -30,6 +53,8 @@ class Accumulator:
     saturated_steps: jax.Array
     max_rotor_thrust: jax.Array
     alloc_not_converged: jax.Array
+    infeasible_run: jax.Array  # control steps in a row (so far) with an INFEASIBLE allocation
+    max_infeasible_run: jax.Array
     diverged_step: jax.Array  # -1 while healthy
 
 
@@ -40,16 +65,18 @@ def init(dtype) -> Accumulator:
         steps=i, sum_pos_err=z, sum_pos_err_sq=z, max_pos_err=z, max_att_err=z,
         violations=jnp.zeros((COUNT,), jnp.int32), worst_margin=jnp.full((COUNT,), -jnp.inf, dtype),
         sum_violation_sq=z, saturated_rotors=i, saturated_steps=i, max_rotor_thrust=z,
-        alloc_not_converged=i, diverged_step=jnp.asarray(-1, jnp.int32),
+        alloc_not_converged=i, infeasible_run=i, max_infeasible_run=i, diverged_step=jnp.asarray(-1, jnp.int32),
     )
 
 
-def update(acc: Accumulator, ok, k, pos_err, att_err, chi, n_sat, rotor_max, alloc_bad, diverge) -> Accumulator:
-    """Fold control step k in where ``ok`` (the sample flies and is healthy); ``diverge``
-    marks the step at which it diverged."""
+def update(acc: Accumulator, ok, k, pos_err, att_err, chi, n_sat, rotor_max, alloc_bad, infeasible,
+           diverge) -> Accumulator:
+    """Fold control step k in where ``ok`` (the sample flies and is healthy); ``infeasible``:
+    the allocation was INFEASIBLE; ``diverge`` marks the step at which it diverged."""
     okf = ok.astype(pos_err.dtype)
     oki = ok.astype(jnp.int32)
     viol = jnp.any(chi > VIOLATION_TOL, axis=0)
+    run = jnp.where(ok, jnp.where(infeasible, acc.infeasible_run + 1, 0), acc.infeasible_run)
     new = Accumulator(
         steps=acc.steps + oki,
         sum_pos_err=acc.sum_pos_err + okf * pos_err,
@@ -63,6 +90,8 @@ def update(acc: Accumulator, ok, k, pos_err, att_err, chi, n_sat, rotor_max, all
         saturated_steps=acc.saturated_steps + oki * (n_sat > 0).astype(jnp.int32),
         max_rotor_thrust=jnp.where(ok, jnp.maximum(acc.max_rotor_thrust, rotor_max), acc.max_rotor_thrust),
         alloc_not_converged=acc.alloc_not_converged + oki * alloc_bad.astype(jnp.int32),
+        infeasible_run=run,
+        max_infeasible_run=jnp.maximum(acc.max_infeasible_run, run),
         diverged_step=jnp.where((acc.diverged_step < 0) & diverge, k.astype(jnp.int32), acc.diverged_step),
     )
     return new
@@ -82,6 +111,8 @@ class Metrics:
     saturation_fraction: jax.Array  # control steps with any clip
     max_rotor_thrust_N: jax.Array
     allocation_not_converged: jax.Array  # control steps
+    max_infeasible_run_s: jax.Array  # longest run of INFEASIBLE allocations, s
+    outcome: jax.Array  # int, Outcome: DIVERGED, INFEASIBLE_ALLOCATION or COMPLETED
     diverged: jax.Array  # bool
     diverged_time_s: jax.Array  # nan if healthy
     flown_time_s: jax.Array
@@ -103,6 +134,10 @@ def finalize(acc: Accumulator, t_control: float) -> Metrics:
         saturation_fraction=acc.saturated_steps / steps,
         max_rotor_thrust_N=acc.max_rotor_thrust,
         allocation_not_converged=acc.alloc_not_converged,
+        max_infeasible_run_s=acc.max_infeasible_run * t_control,
+        outcome=jnp.where(diverged, Outcome.DIVERGED,
+                          jnp.where(acc.max_infeasible_run * t_control >= SUSTAINED_INFEASIBLE_S,
+                                    Outcome.INFEASIBLE_ALLOCATION, Outcome.COMPLETED)).astype(jnp.int32),
         diverged=diverged,
         diverged_time_s=jnp.where(diverged, acc.diverged_step * t_control, jnp.nan),
         flown_time_s=acc.steps * t_control,
@@ -119,6 +154,8 @@ def to_dict(m: Metrics) -> dict:
         if k in ("violation_fraction", "worst_margin"):
             out[k] = {n: {"value": float(x), "unit": "fraction" if k == "violation_fraction" else u}
                       for n, u, x in zip(NAMES, UNITS, v)}
+        elif k == "outcome":
+            out[k] = Outcome(int(v)).name
         elif v.dtype == bool:
             out[k] = bool(v)
         else:

@@ -12,7 +12,8 @@ A sample ends (its whole state frozen with ``jnp.where``; the batch goes on) whe
 any team sphere touches an obstacle (``d <= 0``: FAILED, with time, part, obstacle and
 place), when the object CoM comes within ``completion_radius`` of the target
 (COMPLETED, ``t_f``), or when it diverges (as in the scripted flight). What is still
-flying at the time limit (``periods`` control periods) is INCOMPLETE.
+flying at the time limit (``periods`` control periods) is TIMED_OUT; a team that starts
+within ``environment.start_clearance`` of an obstacle is an INVALID_START and does not fly.
 
 Feedback on/off is the traced weights of :class:`FeedbackParams`, so one ``vmap``
 holds both arms of a study. Written for one sample: batch with
@@ -21,7 +22,6 @@ holds both arms of a study. Written for one sample: batch with
 
 from __future__ import annotations
 
-import enum
 import math
 
 import jax
@@ -42,22 +42,14 @@ from cooptele.model.state import TeamState
 from cooptele.scenario import collision as co
 from cooptele.sim import episode
 from cooptele.sim import metrics as mx
+from cooptele.sim.metrics import Outcome
 from cooptele.sim.episode import Carry, Episode, StepLog, select
-from cooptele.sim.plant import Sample
+from cooptele.sim.plant import Sample, truth
 from cooptele.struct import pytree_dataclass, static_field
 
 ROTOR_HUB_Z = 0.02  # m, rotor discs sit 2 cm above the arms (cooptele.model.mjcf)
 TOOL_ROD_RADIUS = 0.008  # m, the tool capsule of cooptele.model.mjcf
 TOOL_SPHERES = 4  # spheres per tool rod
-
-
-class Outcome(enum.IntEnum):
-    """How a sample's mission ended (``MissionMetrics.outcome``)."""
-
-    INCOMPLETE = 0  # still flying at the time limit
-    COMPLETED = 1
-    COLLIDED = 2  # FAILED: a team part touched an obstacle
-    DIVERGED = 3
 
 
 # --------------------------------------------------------------------------- parameters
@@ -207,6 +199,8 @@ class MissionAcc:
 
     Attributes:
       ticks: ()  int, haptic ticks flown while active.
+      invalid_start: ()  bool, the team started within ``env.start_clearance`` of an obstacle.
+      start_clearance: ()  m, the team's clearance at t = 0.
       completed, collided, diverged: ()  bool.
       t_f: ()  s, completion time (nan until completed).
       t_collision: ()  s (nan).
@@ -229,6 +223,8 @@ class MissionAcc:
     """
 
     ticks: jax.Array
+    invalid_start: jax.Array
+    start_clearance: jax.Array
     completed: jax.Array
     collided: jax.Array
     diverged: jax.Array
@@ -252,12 +248,13 @@ class MissionAcc:
     dist: jax.Array
 
 
-def _acc_init(dtype, dist0) -> MissionAcc:
+def _acc_init(dtype, dist0, d0, env) -> MissionAcc:
     z = jnp.zeros((), dtype)
     nan = jnp.full((), jnp.nan, dtype)
     f, m1 = jnp.asarray(False), jnp.asarray(-1, jnp.int32)
     return MissionAcc(
-        ticks=jnp.zeros((), jnp.int32), completed=f, collided=f, diverged=f, t_f=nan,
+        ticks=jnp.zeros((), jnp.int32), invalid_start=d0 < env.start_clearance, start_clearance=d0,
+        completed=f, collided=f, diverged=f, t_f=nan,
         t_collision=nan, collision_point=jnp.full((3,), jnp.nan, dtype),
         collision_com=jnp.full((3,), jnp.nan, dtype), collision_part=m1, collision_obstacle=m1,
         t_diverged=nan, min_clearance=jnp.full((), jnp.inf, dtype),
@@ -331,6 +328,8 @@ class MissionMetrics:
     diverged: jax.Array
     diverged_time_s: jax.Array
     timed_out: jax.Array
+    invalid_start: jax.Array  # bool: started within env.start_clearance of an obstacle; did not fly
+    start_clearance_m: jax.Array  # clearance of the team at t = 0
     flown_time_s: jax.Array
     min_clearance_m: jax.Array
     final_distance_m: jax.Array
@@ -379,6 +378,9 @@ class OperatorSource:
     rigid_r: jax.Array
     dt: float = static_field()
     control_every: int = static_field()
+
+    def ready(self, state: MissionState):
+        return ~state.mis.invalid_start
 
     def reference(self, state: MissionState, xs):
         ds = state.dev
@@ -466,9 +468,11 @@ def mission_start(model: mjx.Model, params: FlightParams, mp: MissionParams, sam
         ds = jax.tree.map(lambda x: x.astype(dtype), dv.device_init(mp.device, data.qpos[0:3]))
         dist0 = so3.safe_norm(data.qpos[0:3] - mp.env.target, 1e-12)
         rc, rr = rigid_cover(mp, grasp)
+        centres, radii, vels, _ = team_spheres(mp, grasp, rc, rr, truth(data, grasp))
+        d0 = co.clearance(centres, radii, vels, mp.env).d
         source = OperatorSource(mp=mp, subject=subject, grasp=grasp, rigid_c=rc, rigid_r=rr, dt=params.dt,
                                 control_every=params.control_every)
-        return source, MissionState(dev=ds, op=op.operator_init(subject, key), mis=_acc_init(dtype, dist0))
+        return source, MissionState(dev=ds, op=op.operator_init(subject, key), mis=_acc_init(dtype, dist0, d0, mp.env))
 
     return episode.begin(model, params, sample, make_source)
 
@@ -485,17 +489,20 @@ def finalize(carry: Carry, params: FlightParams, mp: MissionParams) -> MissionMe
     dtype = a.t_f.dtype
     flown = a.ticks.astype(dtype) * dt
     flown_safe = jnp.maximum(flown, dt)
-    timed_out = ~(a.completed | a.collided | a.diverged)
-    outcome = jnp.where(a.completed, Outcome.COMPLETED,
-                        jnp.where(a.collided, Outcome.COLLIDED,
-                                  jnp.where(a.diverged, Outcome.DIVERGED, Outcome.INCOMPLETE)))  # fmt: skip
+    timed_out = ~(a.completed | a.collided | a.diverged | a.invalid_start)
+    sustained = carry.acc.max_infeasible_run * params.dt * params.control_every >= mx.SUSTAINED_INFEASIBLE_S
+    outcome = jnp.select(
+        [a.invalid_start, a.completed, a.collided, a.diverged, sustained],
+        [Outcome.INVALID_START, Outcome.COMPLETED, Outcome.COLLIDED, Outcome.DIVERGED, Outcome.INFEASIBLE_ALLOCATION],
+        Outcome.TIMED_OUT)
     T = mp.env.temperature
     return MissionMetrics(
         outcome=outcome.astype(jnp.int32), completed=a.completed, t_f_s=a.t_f, collided=a.collided,
         collision_time_s=a.t_collision, collision_point_m=a.collision_point,
         collision_com_m=a.collision_com, collision_part=a.collision_part,
         collision_obstacle=a.collision_obstacle, diverged=a.diverged, diverged_time_s=a.t_diverged,
-        timed_out=timed_out, flown_time_s=flown, min_clearance_m=a.min_clearance,
+        timed_out=timed_out, invalid_start=a.invalid_start, start_clearance_m=a.start_clearance,
+        flown_time_s=flown, min_clearance_m=a.min_clearance,
         final_distance_m=a.dist, min_distance_m=a.min_dist, effort_sq_N2s=a.effort_sq,
         mean_hand_force_N=a.effort_abs / flown_safe, mean_feedback_force_N=a.feedback_abs / flown_safe,
         max_feedback_force_N=a.feedback_max, max_obstacle_force_N=a.obstacle_max,
