@@ -86,3 +86,26 @@ def rpy(r):
 def safe_norm(v, eps=1e-12, axis=-1):
     """Norm with a finite gradient at 0."""
     return jnp.sqrt(jnp.sum(v * v, axis=axis) + eps * eps)
+
+
+def exp(phi):
+    """Rotation matrix of the rotation vector ``phi`` (3,) rad (Rodrigues), smooth at 0."""
+    th2 = jnp.sum(phi * phi)
+    small = th2 < 1e-12
+    th2s = jnp.where(small, 1.0, th2)
+    th = jnp.sqrt(th2s)
+    a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
+    b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / th2s)
+    k = skew(phi)
+    return jnp.eye(3, dtype=phi.dtype) + a * k + b * (k @ k)
+
+
+def log(r):
+    """Rotation vector (3,) rad of R (angle below pi), smooth at the identity."""
+    v = vee(r - r.T) / 2.0  # sin(theta) axis
+    s2 = jnp.sum(v * v)
+    small = s2 < 1e-12
+    s = jnp.sqrt(jnp.where(small, 1.0, s2))
+    c = (jnp.trace(r) - 1.0) / 2.0
+    f = jnp.where(small, 1.0 + s2 / 6.0, jnp.arctan2(s, c) / s)
+    return f * v

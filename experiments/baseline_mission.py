@@ -143,7 +143,7 @@ def wall_force(dv, x, v):
 def device_step(dv, x_m, v_m, x_d, f_h, f_c, dt):
     f_act = clip_norm(f_c, dv.force_limit)
     passive = -dv.damping * v_m - dv.coulomb * np.tanh(v_m / dv.coulomb_vel) + wall_force(dv, x_m, v_m)
-    v_new = v_m + dt * (f_h + f_act + passive) / dv.mass
+    v_new = v_m + dt * (f_h + f_act + passive) / (dv.mass + dv.hand_mass)
     x_new = x_m + dt * v_new
     return x_new, v_new, x_d + dt * dv.velocity_scale * x_new
 

@@ -18,6 +18,12 @@ metrics in the carry); also per sample-step (physics steps per wall second).
   float64 (MuJoCo C is double). The first ``--baseline-samples`` samples of the JAX
   batch are flown, and their metrics are compared with the JAX ones.
 
+``--plant ideal realistic`` (the default) times the JAX loop on the team of the paper's
+equations (every plant effect off: the loop the baseline flies, and the rows its ratio
+and agreement use) and with every plant effect on (rotor lag, delays, sensing, object
+mismatch, joint friction; the mission adds the channel), in the same run: the cost of the
+effects is the ratio of the two.
+
 No downloads; runs unchanged on a GPU machine.
 
 Usage:
@@ -75,11 +81,12 @@ def _offsets(cfg, count, seed):
     return np.stack([rho * np.cos(ang), rho * np.sin(ang)], -1)
 
 
-def _config(path, precision):
+def _config(path, precision, plant="ideal"):
     from cooptele.config import load_config, validate
+    from cooptele.config.plant_schema import IDEAL
 
     cfg = load_config(path)
-    return validate(cfg.model_dump(), {"precision": precision})
+    return validate(cfg.model_dump(), {"precision": precision, **(IDEAL if plant == "ideal" else {})})
 
 
 # --------------------------------------------------------------------------- JAX side
@@ -88,8 +95,8 @@ def _config(path, precision):
 def _flight_program(s):
     from cooptele.sim import loop
 
-    def one(offsets):
-        return loop.fly(s.model, s.params, loop.Sample(offsets=offsets), s.ref_p, s.ref_v, record=False)[0]
+    def one(offsets, key):
+        return loop.fly(s.model, s.params, loop.Sample(offsets=offsets, key=key), s.ref_p, s.ref_v, record=False)[0]
 
     return jax.jit(jax.vmap(one))
 
@@ -106,9 +113,9 @@ def _physics_program(s):
     hover = (s.params.object_mass / s.params.n + s.params.vehicle.mass) * 9.81 / 4
 
     def one(offsets):
-        m, _, carry = loop.start(s.model, s.params, loop.Sample(offsets=offsets))
-        d = carry.data.replace(ctrl=jnp.full_like(carry.data.ctrl, hover))
-        d = jax.lax.fori_loop(0, n_steps, lambda _, d: mjx.step(m, d), d)
+        ep, carry = loop.start(s.model, s.params, loop.Sample(offsets=offsets))
+        d = carry.plant.data.replace(ctrl=jnp.full_like(carry.plant.data.ctrl, hover))
+        d = jax.lax.fori_loop(0, n_steps, lambda _, d: mjx.step(ep.model, d), d)
         return d.qpos
 
     return jax.jit(jax.vmap(one))
@@ -138,13 +145,14 @@ def _mission_program(cfg, s, duration, batch, seed):
     return jax.jit(jax.vmap(one)), (cohort.sample, cohort.subject, cohort.key), mp
 
 
-def bench_jax(args, precision):
-    """Rows (one per batch) of the JAX path at ``precision``; also the metrics of the
-    first ``args.baseline_samples`` samples of the largest batch for the cross-check."""
+def bench_jax(args, precision, plant):
+    """Rows (one per batch) of the JAX path at ``precision`` with the ``plant`` (ideal or
+    realistic); also the metrics of the first ``args.baseline_samples`` samples of the
+    largest batch for the cross-check."""
     from cooptele.sim import build
 
     jax.config.update("jax_enable_x64", precision == "float64")
-    cfg = _config(args.config, precision)
+    cfg = _config(args.config, precision, plant)
     s = build.setup(cfg, args.duration)
     dtype = np.float64 if precision == "float64" else np.float32
     steps = s.steps * s.params.control_every
@@ -153,7 +161,8 @@ def bench_jax(args, precision):
     fn = _flight_program(s) if args.mode == "flight" else None
     for batch in args.batches:
         if args.mode == "flight":
-            inputs = (jax.numpy.asarray(_offsets(cfg, batch, args.seed), dtype),)
+            keys = jax.random.split(jax.random.PRNGKey(args.seed), batch)
+            inputs = (jax.numpy.asarray(_offsets(cfg, batch, args.seed), dtype), keys)
         else:
             fn, inputs, _ = _mission_program(cfg, s, args.duration, batch, args.seed)
         rss0 = _rss_peak_bytes()
@@ -192,20 +201,20 @@ def bench_jax(args, precision):
             max_position_error_m_max=float(np.max(np.asarray(metrics.max_position_error_m))),
         )
         if args.physics_only and args.mode == "flight":
-            phys = _physics_program(s).lower(*inputs).compile()
-            pw = _time(phys, inputs, args.repeats)
+            phys = _physics_program(s).lower(inputs[0]).compile()
+            pw = _time(phys, inputs[:1], args.repeats)
             row["physics_only_wall_s_median"] = pw
             row["physics_only_us_per_sample_step"] = pw / (batch * steps) * 1e6
             row["physics_share_of_closed_loop"] = pw / wall
         rows.append(row)
-        print(f"[jax {precision}] batch {batch:6d}: compile {compile_s:6.1f} s, run {wall:8.3f} s, "
+        print(f"[jax {precision} {plant}] batch {batch:6d}: compile {compile_s:6.1f} s, run {wall:8.3f} s, "
               f"{row['sample_sim_s_per_s']:9.1f} sample-s/s, {row['us_per_sample_step']:7.3f} us/sample-step"
               + (f" (physics alone {row['physics_only_us_per_sample_step']:.3f})" if "physics_only_wall_s_median" in row else ""),
               flush=True)  # fmt: skip
         if batch >= args.baseline_samples and check is None and args.mode == "flight":
             check = {k: np.asarray(getattr(metrics, k))[: args.baseline_samples]
                      for k in ("max_position_error_m", "tracking_performance_m", "max_rotor_thrust_N")}  # fmt: skip
-    return dict(precision=precision, simulated_s=sim_s, physics_steps=steps, control_steps=s.steps, rows=rows), check
+    return dict(precision=precision, plant=plant, simulated_s=sim_s, physics_steps=steps, control_steps=s.steps, rows=rows), check
 
 
 # --------------------------------------------------------------------------- baseline
@@ -295,6 +304,8 @@ def main(argv=None):
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--physics-only", action="store_true",
                     help="also time mjx.step alone (same steps, hover thrust): the physics share of the loop")
+    ap.add_argument("--plant", nargs="+", choices=("ideal", "realistic"), default=["ideal", "realistic"],
+                    help="the paper's ideal team (what the baseline flies) and/or every plant effect on")
     ap.add_argument("--out", default=str(ROOT / "runs" / "bench" / "closed_loop_cpu.json"))
     args = ap.parse_args(argv)
     args.baseline_samples = args.baseline_samples or 4 * (args.workers or os.cpu_count())
@@ -315,9 +326,9 @@ def main(argv=None):
     )  # fmt: skip
     result["baseline"], base_metrics = (dict(skipped="--no-baseline"), None) if args.no_baseline else bench_baseline(args)
     result["jax"] = []
-    for precision in args.precision:
-        res, check = bench_jax(args, precision)
-        if check is not None and base_metrics is not None:
+    for precision, plant in [(p, q) for p in args.precision for q in args.plant]:
+        res, check = bench_jax(args, precision, plant)
+        if check is not None and base_metrics is not None and plant == "ideal":
             ref = np.array([m["max_position_error_m"] for m in base_metrics])
             res["agreement_with_baseline"] = dict(
                 samples=len(ref),
@@ -328,6 +339,11 @@ def main(argv=None):
             for row in res["rows"]:
                 row["speedup_vs_baseline_per_sample_step"] = row["sample_steps_per_s"] / best["sample_steps_per_s"]
         result["jax"].append(res)
+    for precision in args.precision:  # the cost of the plant's effects, batch by batch
+        by = {r["plant"]: r for r in result["jax"] if r["precision"] == precision}
+        if {"ideal", "realistic"} <= set(by):
+            for ri, rr in zip(by["ideal"]["rows"], by["realistic"]["rows"]):
+                rr["cost_vs_ideal_plant"] = ri["sample_steps_per_s"] / rr["sample_steps_per_s"]
     result["host"]["loadavg_at_end"] = list(os.getloadavg())
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

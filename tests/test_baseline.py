@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from cooptele.config import load_config
+from cooptele.config.plant_schema import IDEAL
 from cooptele.master import operator as op
 from cooptele.model import geometry, mjcf
 from cooptele.sim import build, episode, loop, plant
@@ -41,7 +42,7 @@ COUNTS = ("saturation_count", "allocation_not_converged", "flown_time_s", "diver
 
 @pytest.fixture(scope="module")
 def world():
-    s = paper_setup(DURATION)
+    s = paper_setup(DURATION, **IDEAL)  # the baseline flies the ideal team of the paper's equations
     return s, bl.plan_from_setup(s), offsets_at_max(s.cfg, 2, seed=3)
 
 
@@ -61,7 +62,7 @@ def _jax_trajectory(s, sample):
         def body(c, xs):
             k, p_d, v_d = xs
             c, (log, _) = episode.period(ep, c, k, (p_d, v_d))
-            return c, (c.data.qpos, log)
+            return c, (c.plant.data.qpos, log)
 
         carry, (qpos, log) = jax.lax.scan(body, carry, (jnp.arange(s.steps), s.ref_p, s.ref_v))
         met, _ = loop.fly(s.model, s.params, sample, s.ref_p, s.ref_v, record=False)  # the public API
@@ -146,7 +147,7 @@ MISSION_FLAGS = ("outcome", "completed", "collided", "diverged", "timed_out", "c
 
 @pytest.fixture(scope="module")
 def mission_world():
-    cfg = load_config(ROOT / "configs" / "mission.yaml")
+    cfg = load_config(ROOT / "configs" / "mission.yaml", IDEAL)
     s = build.setup(cfg, MISSION_TIME_LIMIT)
     mp = ms.mission_params(cfg, time_limit=MISSION_TIME_LIMIT)
     subj = op.mean_subject(cfg.operator.to_params(mp.env))
@@ -165,7 +166,7 @@ def jax_mission(mission_world):
 
         def body(c, k):
             c, _ = episode.period(ep, c, k, None)
-            return c, (c.data.qpos, c.source.dev.x_d)
+            return c, (c.plant.data.qpos, c.source.dev.x_d)
 
         carry, out = jax.lax.scan(body, carry, jnp.arange(mp.periods))
         return out, ms.finalize(carry, s.params, mp)

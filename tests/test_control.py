@@ -7,11 +7,16 @@ import pytest
 from cooptele import so3
 from cooptele.sim import loop
 
+from cooptele.config.plant_schema import IDEAL
+
 from helpers import fly, paper_setup
+
+# These check the controllers' equations on the ideal team (exact state, instant thrust,
+# the object the controllers know); the plant's effects are tests/test_plant.py's.
 
 
 def test_hover_balances_weight_and_holds_within_1mm_for_5s():
-    s = paper_setup(duration=5.0, **{"reference.kind": "hover"})
+    s = paper_setup(duration=5.0, **{"reference.kind": "hover"}, **IDEAL)
     m, log = fly(s, s.sample())
     cfg = s.cfg
     weight = (cfg.object.mass + 3 * cfg.vehicles.mass) * 9.81
@@ -28,12 +33,12 @@ def test_hover_balances_weight_and_holds_within_1mm_for_5s():
 
 
 def test_attitude_controller_recovers_30deg_tilt_within_1deg_in_1s():
-    s = paper_setup(duration=2.0, **{"reference.kind": "hover"})
+    s = paper_setup(duration=2.0, **{"reference.kind": "hover"}, **IDEAL)
     sample = s.sample()
     ep, carry = loop.start(s.model, s.params, sample)
     tilt = so3.mat_to_quat(so3.rot_axis_angle(jnp.array([1.0, 1.0, 0.0]) / jnp.sqrt(2.0), jnp.deg2rad(30.0)))
-    d = carry.data
-    carry = carry.replace(data=d.replace(qpos=d.qpos.at[7:11].set(tilt)))
+    d = carry.plant.data
+    carry = carry.replace(plant=carry.plant.replace(data=d.replace(qpos=d.qpos.at[7:11].set(tilt))))
     _, log = fly(s, sample, start=(ep, carry))
     err = np.rad2deg(np.asarray(log.vehicle_att_err)[:, 0])
     t = np.asarray(log.t)

@@ -88,7 +88,7 @@ def test_force_limit_by_norm():
     f_c = jnp.array([30.0, 40.0, 0.0])  # 50 N requested
     s1 = dv.device_step(p, s0, jnp.zeros(3), f_c, DT)
     acc = s1.v_m / DT
-    np.testing.assert_allclose(acc * p.mass, f_c / 50.0 * 12.0, rtol=1e-12)
+    np.testing.assert_allclose(acc * (p.mass + p.hand_mass), f_c / 50.0 * 12.0, rtol=1e-12)
     np.testing.assert_allclose(dv.clip_norm(jnp.array([1.0, 2.0, 2.0]), 12.0), [1.0, 2.0, 2.0])
 
 

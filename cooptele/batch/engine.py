@@ -36,6 +36,7 @@ from cooptele.sim.metrics import Outcome
 from cooptele.sim import mission as ms
 
 _OPERATOR_STREAM = 1_000_003  # fold_in tag of the operator's keys (random axes use 0, 1, ...)
+_PLANT_STREAM = 1_000_033  # fold_in tag of the plant's random effects
 
 
 def _stack(trees):
@@ -112,7 +113,8 @@ class Engine:
             new = x if old.ndim == 0 else old * x  # a vector gain is scaled by the draw
             params = params.replace(**{group: g.replace(**{leaf: new.astype(old.dtype)})})
             drawn[path] = x
-        return params, loop.Sample(offsets=offsets), drawn
+        plant_key = jax.random.key_data(jax.random.fold_in(key, _PLANT_STREAM))
+        return params, loop.Sample(offsets=offsets, key=plant_key), drawn
 
     def _one_mission(self, model, params, sample, drawn, point, j):
         """The teleoperated mission: subject and operator noise from (seed, j) alone."""

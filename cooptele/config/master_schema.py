@@ -42,6 +42,8 @@ class MasterConfig(_Strict):
 
     model: Literal["omega.3"] = Field("omega.3", description="device class the defaults describe")
     mass: float = Field(0.2, gt=0, le=5, description="kg, effective moving mass at the handle (estimate)")
+    hand_mass: float = Field(
+        0.3, ge=0, le=5, description="kg, effective mass of the hand and arm holding the probe (adds to mass)")
     damping: float = Field(0.5, ge=0, le=50, description="N s/m, viscous damping (stands in for C_m)")
     coulomb: float = Field(0.05, ge=0, le=2, description="N, Coulomb friction (tanh-smoothed)")
     coulomb_vel: float = Field(1e-3, gt=0, le=0.1, description="m/s, friction smoothing speed")

@@ -19,8 +19,10 @@ from cooptele.config.master_schema import (
     MasterConfig,
     OperatorConfig,
 )
+from cooptele.config.plant_schema import ChannelConfig, PlantConfig
 from cooptele.config.strict import Strict as _Strict
 from cooptele.model import shapes
+from cooptele.model.params import SENSOR_BUFFER
 
 Vec3 = tuple[float, float, float]
 Vec6 = tuple[float, float, float, float, float, float]
@@ -214,6 +216,18 @@ class ScenarioConfig(_Strict):
     feedback: FeedbackConfig = FeedbackConfig()
     environment: EnvironmentConfig = EnvironmentConfig()
     operator: OperatorConfig = OperatorConfig()
+    # Effects between the controllers and the physics, and the master-slave link.
+    plant: PlantConfig = PlantConfig()
+    channel: ChannelConfig = ChannelConfig()
+
+    @model_validator(mode="after")
+    def _sensor_latency(self):
+        t_c = self.rates.physics_dt * self.rates.control_every
+        lat = self.plant.sensing.value("latency")
+        if round(lat / t_c) > SENSOR_BUFFER - 1:
+            raise ValueError(f"plant.sensing.latency: {lat:g} s is {round(lat / t_c)} control periods; "
+                             f"at most {SENSOR_BUFFER - 1}")
+        return self
 
     @model_validator(mode="after")
     def _per_contact_lengths(self):

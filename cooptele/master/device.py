@@ -33,6 +33,8 @@ class DeviceParams:
 
     Attributes:
       mass: ()  effective moving mass at the handle, kg [EST 0.2].
+      hand_mass: ()  effective mass of the operator's hand and arm moving with the probe, kg;
+        it adds to ``mass`` in (7) (the surrogate operator's force acts through it).
       damping: ()  viscous damping standing in for ``C_m`` (back-EMF, joint friction),
         N s/m [EST 0.5].
       coulomb: ()  Coulomb friction level, N [EST 0.05]; smoothed by ``tanh(v/coulomb_vel)``.
@@ -47,6 +49,7 @@ class DeviceParams:
     """
 
     mass: jax.Array
+    hand_mass: jax.Array
     damping: jax.Array
     coulomb: jax.Array
     coulomb_vel: jax.Array
@@ -176,7 +179,7 @@ def device_step(
     ``x_d+ = x_d + dt k_scale x_m+``.
     """
     f_act = clip_norm(f_c, params.force_limit)
-    acc = (f_h + f_act + device_force(params, state.x_m, state.v_m)) / params.mass
+    acc = (f_h + f_act + device_force(params, state.x_m, state.v_m)) / (params.mass + params.hand_mass)
     v_m = state.v_m + dt * acc
     x_m = state.x_m + dt * v_m
     x_d = state.x_d + dt * params.velocity_scale * x_m

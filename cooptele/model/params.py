@@ -17,6 +17,10 @@ from cooptele.model.geometry import Grasp
 from cooptele.struct import pytree_dataclass, static_field
 
 GRAVITY = 9.81  # m/s^2, MuJoCo's default, along -w_3
+# Static ring-buffer lengths of the plant's delays (fixed, so that a delay is a sweep axis).
+ACTUATOR_BUFFER = 16  # physics ticks: control-to-ESC delays up to 15 ms at 1 kHz
+SENSOR_BUFFER = 8  # control periods: measurement latencies up to 7 periods
+CHANNEL_BUFFER = 128  # physics ticks: channel delay plus jitter up to 127 ms at 1 kHz
 
 
 @pytree_dataclass
@@ -83,6 +87,86 @@ class TeamModel:
 
 
 @pytree_dataclass
+class PlantParams:
+    """The plant's effects (:mod:`cooptele.sim.plant`), traced; ``on_*`` are 0/1 switches.
+
+    Attributes:
+      on_actuators, tau, rate_limit, kf_std, delay_ticks: rotor lag s, slew N/s, std of the
+        per-rotor thrust coefficient (fraction), control-to-ESC delay (physics ticks, a whole number).
+      on_sensing, pos_noise m, att_noise rad, latency (control periods, a whole number), filter_alpha,
+        filter_beta (2,): alpha-beta filter gains of position and attitude, veh_att_noise rad,
+        gyro_noise rad/s.
+      on_mismatch, mass_std, inertia_std (fractions), com_std m.
+      on_joints, joint_damping N m s/rad, joint_friction N m, friction_speed rad/s.
+      on_channel, channel_delay, channel_jitter (ticks, whole numbers), channel_loss.
+    """
+
+    on_actuators: jax.Array
+    tau: jax.Array
+    rate_limit: jax.Array
+    kf_std: jax.Array
+    delay_ticks: jax.Array
+    on_sensing: jax.Array
+    pos_noise: jax.Array
+    att_noise: jax.Array
+    latency: jax.Array
+    filter_alpha: jax.Array
+    filter_beta: jax.Array
+    veh_att_noise: jax.Array
+    gyro_noise: jax.Array
+    on_mismatch: jax.Array
+    mass_std: jax.Array
+    inertia_std: jax.Array
+    com_std: jax.Array
+    on_joints: jax.Array
+    joint_damping: jax.Array
+    joint_friction: jax.Array
+    friction_speed: jax.Array
+    on_channel: jax.Array
+    channel_delay: jax.Array
+    channel_jitter: jax.Array
+    channel_loss: jax.Array
+
+
+def alpha_beta_gains(sigma_a: float, sigma_z: float, t: float) -> tuple[float, float]:
+    """Steady-state gains of the alpha-beta (kinematic Kalman) filter for white acceleration
+    of std ``sigma_a`` and measurement noise ``sigma_z`` at period ``t`` (Kalata's tracking
+    index lambda = sigma_a t^2 / sigma_z). Without noise the filter passes the measurement."""
+    if sigma_z <= 0:
+        return 1.0, 1.0
+    lam = sigma_a * t * t / sigma_z
+    r = np.sqrt(lam * lam + 8 * lam)
+    alpha = -(lam * lam + 8 * lam - (lam + 4) * r) / 8
+    beta = (lam * lam + 4 * lam - lam * r) / 4
+    return float(alpha), float(beta)
+
+
+def plant_params(cfg, dtype) -> PlantParams:
+    a = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    i = lambda x: jnp.asarray(float(x), dtype)  # a whole number; float so params stay differentiable  # noqa: E731
+    p, ch = cfg.plant, cfg.channel
+    ac, se, mm, jo = p.actuators, p.sensing, p.mismatch, p.joints
+    dt = cfg.rates.physics_dt
+    t_c = dt * cfg.rates.control_every
+    pos_n, att_n = se.value("position_noise"), np.radians(se.value("attitude_noise_deg"))
+    g_p = alpha_beta_gains(se.max_acceleration, pos_n, t_c)
+    g_r = alpha_beta_gains(se.max_acceleration, att_n, t_c)
+    return PlantParams(
+        on_actuators=a(float(ac.enabled)), tau=a(ac.time_constant), rate_limit=a(ac.rate_limit),
+        kf_std=a(ac.thrust_coefficient_std), delay_ticks=i(round(ac.delay / dt)),
+        on_sensing=a(float(se.enabled)), pos_noise=a(pos_n), att_noise=a(att_n),
+        latency=i(round(se.value("latency") / t_c)), filter_alpha=a([g_p[0], g_r[0]]), filter_beta=a([g_p[1], g_r[1]]),
+        veh_att_noise=a(np.radians(se.vehicle_attitude_noise_deg)), gyro_noise=a(se.gyro_noise),
+        on_mismatch=a(float(mm.enabled)), mass_std=a(mm.mass_std), inertia_std=a(mm.inertia_std),
+        com_std=a(mm.com_offset_std),
+        on_joints=a(float(jo.enabled)), joint_damping=a(jo.damping), joint_friction=a(jo.friction),
+        friction_speed=a(jo.friction_speed),
+        on_channel=a(float(ch.enabled)), channel_delay=i(round(ch.delay / dt)), channel_jitter=i(round(ch.jitter / dt)),
+        channel_loss=a(ch.loss),
+    )  # fmt: skip
+
+
+@pytree_dataclass
 class FlightParams:
     """All traced parameters of a flight plus its static sizes."""
 
@@ -93,6 +177,7 @@ class FlightParams:
     object_mass: jax.Array
     object_inertia: jax.Array  # (3,) principal, object frame
     divergence_error: jax.Array
+    plant: PlantParams
     n: int = static_field()
     dt: float = static_field()
     control_every: int = static_field()
@@ -137,6 +222,7 @@ def flight_params(cfg, dtype=None) -> FlightParams:
         object_mass=a(cfg.object.mass),
         object_inertia=j_o,
         divergence_error=a(cfg.flight.divergence_error),
+        plant=plant_params(cfg, dtype),
         n=v.count,
         dt=float(cfg.rates.physics_dt),
         control_every=int(cfg.rates.control_every),

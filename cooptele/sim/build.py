@@ -31,12 +31,14 @@ class Setup:
     def t_control(self) -> float:
         return self.params.dt * self.params.control_every
 
-    def sample(self, offsets=None) -> Sample:
-        """The config's sample: its explicit contact offsets, or the nominal grasp."""
+    def sample(self, offsets=None, key=None) -> Sample:
+        """The config's sample: its explicit contact offsets (or the nominal grasp) and the
+        plant's random effects drawn from ``plant.seed`` (or ``key``, a raw PRNG key)."""
         n = self.params.n
         if offsets is None:
             offsets = self.cfg.contacts.offsets if self.cfg.contacts.offsets is not None else np.zeros((n, 2))
-        return Sample(offsets=jnp.asarray(offsets, self.ref_p.dtype))
+        key = jax.random.PRNGKey(self.cfg.plant.seed) if key is None else key
+        return Sample(offsets=jnp.asarray(offsets, self.ref_p.dtype), key=jnp.asarray(key, jnp.uint32))
 
 
 def control_steps(cfg, duration: float | None = None) -> int:

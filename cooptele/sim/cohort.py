@@ -24,6 +24,8 @@ from cooptele.sim.mission import (
 from cooptele.sim.plant import Sample
 from cooptele.struct import pytree_dataclass
 
+PLANT_STREAM = 1_000_033  # fold_in tag of the plant's random effects
+
 
 @pytree_dataclass
 class Cohort:
@@ -33,7 +35,7 @@ class Cohort:
       sample: Sample, contact offsets (N, n, 2) m, uniform in a disc of
         ``contacts.offset_fraction`` x the object size.
       subject: OperatorParams (N, ...).
-      key: (N, 2) raw PRNG keys of the operators' noise.
+      key: (N, 2) raw PRNG keys of the operators' noise (the sample's ``key``: the plant's).
     """
 
     sample: Sample
@@ -52,7 +54,8 @@ def draw_cohort(cfg, mp: MissionParams, n_subjects: int, seed: int, dtype=None) 
         jax.random.split(k_off, n_subjects)
     )
     cast = lambda t: jax.tree.map(lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, t)  # noqa: E731
-    return Cohort(sample=Sample(offsets=off.astype(dtype)), subject=cast(subject),
+    k_plant = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), PLANT_STREAM), n_subjects)
+    return Cohort(sample=Sample(offsets=off.astype(dtype), key=k_plant), subject=cast(subject),
                   key=jax.random.split(k_noise, n_subjects))  # fmt: skip
 
 

@@ -15,14 +15,16 @@ either) and the tuner (``jax.grad`` through it). What differs is plugged in:
 
   ``still`` is False once the source ends the sample (completed, collided); the
   plant then stays frozen. ``log`` is what the first tick of a period records.
-* the **plant** (:mod:`cooptele.sim.plant`): ``init``, ``command``, ``step``,
-  ``sense`` and ``truth`` of the MJX team with the sample's true grasp.
+* the **plant** (:mod:`cooptele.sim.plant`): ``init``, ``sense``, ``command``,
+  ``tick`` and ``truth`` of the MJX team as the sample really is (true grasp, object,
+  rotors), with the actuator, joint and sensing effects between it and the controllers.
 
-A period (``control_every`` physics steps, 10 ms): sense, control (8) -> (16) ->
-(17)-(20) -> mixer (:mod:`cooptele.control.chain`), hold the rotor thrusts over the
-ticks, then the margins chi (13) on what was applied, the errors, the divergence
-test and the metrics (accumulated in the carry, so batches need no time series). A
-diverged sample is frozen and flagged, never NaN: the batch goes on.
+A period (``control_every`` physics steps, 10 ms): sense (the estimate), control (8) ->
+(16) -> (17)-(20) -> mixer (:mod:`cooptele.control.chain`), hold the rotor set points
+over the ticks, then the margins chi (13) on what the rotors produced, the errors on
+the true state, the divergence test and the metrics (accumulated in the carry, so
+batches need no time series). A diverged sample is frozen and flagged, never NaN: the
+batch goes on.
 """
 
 from __future__ import annotations
@@ -51,16 +53,21 @@ class Episode:
     """What stays fixed over one sample's episode.
 
     Attributes:
-      model: the MJX model with the sample's true grasp (:func:`plant.plant_model`).
+      model: the MJX model of the sample's true team (:func:`plant.plant_model`).
       params: FlightParams (traced gains, limits, the nominal team the controllers know).
-      grasp: the true Grasp of the sample.
+      truth: the sample's plant.Truth (its true grasp, object and rotors).
       source: the reference source (a pytree; see the module docstring).
     """
 
     model: mjx.Model
     params: FlightParams
-    grasp: Grasp
+    truth: plant.Truth
     source: Any
+
+    @property
+    def grasp(self) -> Grasp:
+        """The sample's true grasp."""
+        return self.truth.grasp
 
 
 @pytree_dataclass
@@ -68,14 +75,14 @@ class Carry:
     """Named scan carry of one control period.
 
     Attributes:
-      data: the plant's MJX state.
+      plant: the plant's state (MJX data, rotors, ESC line, estimator).
       f_prev: (n, 3) N world, the last allocation f_{k-1}.
       acc: control-rate metrics (:class:`cooptele.sim.metrics.Accumulator`).
       source: the reference source's state.
       active: () bool, still flying (not diverged, not ended by the source).
     """
 
-    data: mjx.Data
+    plant: plant.PlantState
     f_prev: jax.Array
     acc: mx.Accumulator
     source: Any
@@ -99,7 +106,7 @@ class StepLog:
     d_contact: jax.Array  # (n, 3) object frame, force at the contacts
     vehicle_rpy: jax.Array  # (n, 3)
     vehicle_att_err: jax.Array  # (n,) rad, angle of R_d^T R_i of (18)
-    rotor_thrust: jax.Array  # (n, 4)
+    rotor_thrust: jax.Array  # (n, 4) N, produced at the period's first tick
     chi: jax.Array  # (n, 8) margins of (13)
     saturated: jax.Array  # rotors clipped this step
     alloc_status: jax.Array
@@ -133,46 +140,49 @@ def begin(model: mjx.Model, params: FlightParams, sample: plant.Sample, make_sou
 
     ``make_source(grasp, data) -> (source, source_state)`` builds the reference source
     once the true grasp and the plant's initial state are known."""
-    grasp = plant.true_grasp(params, sample)
-    m = plant.plant_model(model, params, grasp)
-    data = plant.init(m)
-    source, src_state = make_source(grasp, data)
-    carry = Carry(data=data, f_prev=chain.hover_allocation(params, plant.sense(data, grasp)),
-                  acc=mx.init(data.qpos.dtype), source=src_state, active=jnp.asarray(source.ready(src_state)))
-    return Episode(model=m, params=params, grasp=grasp, source=source), carry
+    tr = plant.draw_truth(params, sample)
+    m = plant.plant_model(model, params, tr)
+    ps = plant.init(m, params, tr)
+    source, src_state = make_source(tr.grasp, ps.data)
+    carry = Carry(plant=ps, f_prev=chain.hover_allocation(params, plant.truth(ps, tr.grasp)),
+                  acc=mx.init(ps.data.qpos.dtype), source=src_state, active=jnp.asarray(source.ready(src_state)))
+    return Episode(model=m, params=params, truth=tr, source=source), carry
 
 
 def period(ep: Episode, carry: Carry, k, xs):
     """Control step k, then ``control_every`` physics ticks under zero-order hold.
 
     Returns (Carry, (StepLog, the source's log of the period's first tick))."""
-    params, src, grasp = ep.params, ep.source, ep.grasp
+    params, src, tr = ep.params, ep.source, ep.truth
+    grasp = tr.grasp
     ce = params.control_every
-    d0 = carry.data
-    s = plant.sense(d0, grasp)
+    p0, seen = plant.sense(params, tr, carry.plant, k)
+    s = plant.truth(p0, grasp)
     ref = src.reference(carry.source, xs)
-    cmd = chain.control(params, s, ref, carry.f_prev)
+    cmd = chain.control(params, seen, ref, carry.f_prev)
     tick0 = k * ce
 
     def tick(j, st):
-        d, ss, active, qacc0, log0 = st
-        ss, still, log = src.tick(ss, d, plant.truth(d, grasp), tick0 + j, active)
-        d_new = plant.step(ep.model, d)
+        ps, ss, active, qacc0, thrust0, log0 = st
+        ss, still, log = src.tick(ss, ps.data, plant.truth(ps, grasp), tick0 + j, active)
+        p_new = plant.tick(ep.model, params, tr, ps)
         first = j == 0
         log0 = jax.tree.map(lambda a, b: jnp.where(first, a, b), log, log0)
-        return plant.freeze(still, d_new, d), ss, still, jnp.where(first, d_new.qacc, qacc0), log0
+        return (plant.freeze(still, p_new, ps), ss, still, jnp.where(first, p_new.data.qacc, qacc0),
+                jnp.where(first, plant.produced_thrust(params, tr, p_new), thrust0), log0)
 
-    d_cmd = plant.command(d0, cmd.thrust)
-    log_shape = jax.eval_shape(lambda: src.tick(carry.source, d_cmd, s, tick0, carry.active)[2])
+    p_cmd = plant.command(p0, cmd.thrust)
+    log_shape = jax.eval_shape(lambda: src.tick(carry.source, p_cmd.data, s, tick0, carry.active)[2])
     log_init = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), log_shape)
     # All ticks in one loop (one trace of the physics step); the first tick's qacc gives the
     # contact force that was applied.
-    d_end, src_end, act_end, qacc1, tick_log = jax.lax.fori_loop(
-        0, ce, tick, (d_cmd, carry.source, carry.active, d0.qacc, log_init))
+    p_end, src_end, act_end, qacc1, produced, tick_log = jax.lax.fori_loop(
+        0, ce, tick, (p_cmd, carry.source, carry.active, p0.data.qacc, cmd.thrust, log_init))
 
-    # Margins on what was applied: the produced thrust and the contact force from the object
-    # acceleration MuJoCo computed at this state (qacc of the first sub-step).
-    f_applied_w = jnp.sum(cmd.thrust, -1)[:, None] * s.R_v[:, :, 2]
+    # Margins on what was applied: the thrust the rotors produced at the first sub-step and
+    # the contact force from the object acceleration MuJoCo computed there (its qacc), on
+    # the true state and grasp.
+    f_applied_w = jnp.sum(produced, -1)[:, None] * s.R_v[:, :, 2]
     f_applied_b = f_applied_w @ s.R
     d_contact = f_applied_b - chain.vehicle_load(params.vehicle.mass, s, object_accel(qacc1), grasp.r)
     chi = constraints.margins(f_applied_b, d_contact, grasp, params.vehicle, params.limits)
@@ -180,18 +190,19 @@ def period(ep: Episode, carry: Carry, k, xs):
     e_p = ref.p - s.p
     pos_err = so3.safe_norm(e_p, 1e-9)  # finite gradient at zero error
     att_err = so3.rotation_angle(ref.R.T @ s.R)
+    d_end = p_end.data
     healthy = _finite((d_end.qpos, d_end.qvel)) & (pos_err < params.divergence_error)
     diverge = carry.active & ~healthy
     keep = ~diverge  # a diverged sample's state stays at the last healthy step
     ok = carry.active & healthy  # this period counts in the control-rate metrics
     acc = mx.update(carry.acc, ok, k, pos_err, att_err, chi, cmd.saturated, jnp.max(cmd.thrust),
                     cmd.info.status != Status.CONVERGED, cmd.info.status == Status.INFEASIBLE, diverge)
-    new = Carry(data=select(keep, d_end, d0), f_prev=jnp.where(ok, cmd.f_world, carry.f_prev), acc=acc,
+    new = Carry(plant=select(keep, p_end, p0), f_prev=jnp.where(ok, cmd.f_world, carry.f_prev), acc=acc,
                 source=src.end_period(carry.source, src_end, keep, diverge, k), active=act_end & keep)
     log = StepLog(
         t=k * params.dt * ce, p=s.p, rpy=so3.rpy(s.R), v=s.v, p_d=ref.p, pos_err=pos_err, att_err=att_err,
         f_E=cmd.f_E, f_alloc=cmd.f_world, f_applied=f_applied_w, d_contact=d_contact,
-        vehicle_rpy=jax.vmap(so3.rpy)(s.R_v), vehicle_att_err=cmd.vehicle_att_err, rotor_thrust=cmd.thrust,
+        vehicle_rpy=jax.vmap(so3.rpy)(s.R_v), vehicle_att_err=cmd.vehicle_att_err, rotor_thrust=produced,
         chi=chi, saturated=cmd.saturated, alloc_status=cmd.info.status, alloc_f_prev=cmd.problem.f_prev,
         alloc_w=cmd.problem.w, alloc_u=cmd.problem.u,
     )  # fmt: skip

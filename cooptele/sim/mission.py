@@ -34,22 +34,28 @@ from cooptele.control import pose
 from cooptele.master import device as dv
 from cooptele.master import feedback as fb
 from cooptele.master import operator as op
-from cooptele.model import shapes
 from cooptele.model.geometry import Grasp
-from cooptele.model.mjcf import ROTOR_ANGLES
-from cooptele.model.params import FlightParams
+from cooptele.model.params import CHANNEL_BUFFER, FlightParams, PlantParams
 from cooptele.model.state import TeamState
+from cooptele.sim.team_cover import (  # noqa: F401  (part of the mission's API)
+    ROTOR_HUB_Z, TOOL_ROD_RADIUS, TOOL_SPHERES, obstacle_names, object_cover, part_names, rigid_cover, team_spheres,
+    vehicle_cover,
+)
 from cooptele.scenario import collision as co
-from cooptele.sim import episode
+from cooptele.sim import delay, episode
 from cooptele.sim import metrics as mx
 from cooptele.sim.metrics import Outcome
 from cooptele.sim.episode import Carry, Episode, StepLog, select
-from cooptele.sim.plant import Sample, truth
+from cooptele.model.state import observe
+from cooptele.sim.plant import Sample
+
+LINK_STREAM = 7  # fold_in tag of the channel's key (from the operator's)
+
+
+def truth_of(data, grasp: Grasp) -> TeamState:
+    return observe(data.qpos, data.qvel, grasp.neutral)
 from cooptele.struct import pytree_dataclass, static_field
 
-ROTOR_HUB_Z = 0.02  # m, rotor discs sit 2 cm above the arms (cooptele.model.mjcf)
-TOOL_ROD_RADIUS = 0.008  # m, the tool capsule of cooptele.model.mjcf
-TOOL_SPHERES = 4  # spheres per tool rod
 
 
 # --------------------------------------------------------------------------- parameters
@@ -82,39 +88,6 @@ class MissionParams:
     clearance_margin: jax.Array
     completion_softness: jax.Array
     periods: int = static_field()
-
-
-def object_cover(cfg):
-    """(centres (P, 3), radii (P,)) covering the object's surface, object frame."""
-    return shapes.get(cfg.object.shape).cover(cfg.object.size)
-
-
-def vehicle_cover(cfg):
-    """(centres (5, 3), radii (5,)), vehicle frame: one body sphere reaching the inner
-    edge of the rotor discs (it covers the arms' inner part), one sphere per rotor disc
-    of the propeller radius at its hub (the discs' outer rim, the farthest points)."""
-    v = cfg.vehicles
-    hubs = np.stack([v.arm_length * np.array([np.cos(a), np.sin(a), 0.0]) for a in ROTOR_ANGLES])
-    hubs[:, 2] = ROTOR_HUB_Z
-    body_r = v.arm_length - v.rotor_radius + 0.01
-    centres = np.concatenate([np.zeros((1, 3)), hubs])
-    radii = np.array([body_r] + [v.rotor_radius] * 4)
-    return centres, radii
-
-
-def part_names(cfg) -> list[str]:
-    """Name of every sphere of the team cover, in the order of :func:`team_spheres`."""
-    n = cfg.vehicles.count
-    p_o = np.asarray(object_cover(cfg)[1]).shape[0]
-    names = [f"object[{j}]" for j in range(p_o)]
-    names += [f"tool{i}[{j}]" for i in range(n) for j in range(TOOL_SPHERES)]
-    names += [f"vehicle{i}.body" for i in range(n)]
-    names += [f"vehicle{i}.rotor{k}" for i in range(n) for k in range(4)]
-    return names
-
-
-def obstacle_names(cfg) -> list[str]:
-    return ["ground"] + [f"box{b}" for b in range(len(cfg.environment.boxes))]
 
 
 def mission_params(cfg, time_limit: float | None = None, dtype=None) -> MissionParams:
@@ -152,42 +125,6 @@ def mission_axes(mp: MissionParams, feedback: bool = True):
         object_radii=None, hubs=None, hub_radii=None, clearance_margin=None,
         completion_softness=None, periods=mp.periods,
     )  # fmt: skip
-
-
-# --------------------------------------------------------------------------- geometry
-
-
-def team_spheres(mp: MissionParams, grasp: Grasp, rigid_c, rigid_r, s: TeamState):
-    """Posed team cover: centres (P, 3), radii (P,), velocities (P, 3), joints (n, 3).
-
-    ``rigid_c`` (P_r, 3) object-frame centres of the object cover and tool rods (true
-    grasp). Vehicles: joint at ``p + R r_i``; their body/rotor spheres rotate with R_v.
-    """
-    w_world = s.R @ s.w
-    c_r, v_r = co.rigid_points(s.p, s.R, s.v, w_world, rigid_c)
-    joints, v_joints = co.rigid_points(s.p, s.R, s.v, w_world, grasp.r)
-    arm = jnp.einsum("nij,kj->nki", s.R_v, mp.hubs)  # (n, 5, 3)
-    w_v_world = jnp.einsum("nij,nj->ni", s.R_v, s.w_v)
-    c_v = joints[:, None] + arm
-    v_v = v_joints[:, None] + jnp.cross(w_v_world[:, None], arm)
-    n = grasp.r.shape[0]
-    # Order: rigid (object, tools), vehicle bodies, then rotors vehicle by vehicle.
-    c_v = jnp.concatenate([c_v[:, 0], c_v[:, 1:].reshape(-1, 3)])
-    v_v = jnp.concatenate([v_v[:, 0], v_v[:, 1:].reshape(-1, 3)])
-    r_v = jnp.concatenate([jnp.broadcast_to(mp.hub_radii[0], (n,)), jnp.tile(mp.hub_radii[1:], n)])
-    return (jnp.concatenate([c_r, c_v]), jnp.concatenate([rigid_r, r_v]),
-            jnp.concatenate([v_r, v_v]), joints)  # fmt: skip
-
-
-def rigid_cover(mp: MissionParams, grasp: Grasp):
-    """Object-frame spheres (centres, radii) of the object and the n tool rods."""
-    tc, tr = jax.vmap(lambda a, b: co.segment_spheres(a, b, TOOL_ROD_RADIUS, TOOL_SPHERES))(
-        grasp.contact, grasp.r
-    )
-    dtype = mp.object_centres.dtype
-    c = jnp.concatenate([mp.object_centres, tc.reshape(-1, 3).astype(dtype)])
-    r = jnp.concatenate([mp.object_radii, tr.reshape(-1).astype(dtype)])
-    return c, r
 
 
 # --------------------------------------------------------------------------- state
@@ -271,11 +208,28 @@ class MissionState:
       dev: DeviceState of the haptic device (7).
       op: OperatorState of the surrogate operator.
       mis: MissionAcc, the mission's outcome and 1 kHz integrals.
+      fwd: master -> slave Channel of the reference (x_d, v_d).
+      bwd: slave -> master Channel of what the feedback needs (:func:`_slave_packet`).
+      x_ref: (6,) the reference (x_d, v_d) the slave holds.
     """
 
     dev: dv.DeviceState
     op: op.OperatorState
     mis: MissionAcc
+    fwd: delay.Channel
+    bwd: delay.Channel
+    x_ref: jax.Array
+
+
+def _slave_packet(c, s: TeamState):
+    """What the slave sends back each tick (11,): clearance d, its normal n_o (3,), the
+    approach speed v_o, the object's position (3,) and velocity (3,)."""
+    return jnp.concatenate([c.d[None], c.n_o, c.v[None], s.p, s.v])
+
+
+def _master_packet(dev, ds):
+    """What the master sends each tick (6,): the reference x_d and v_d."""
+    return jnp.concatenate([ds.x_d, dv.reference_rate(dev, ds)])
 
 
 @pytree_dataclass
@@ -358,15 +312,20 @@ class OperatorSource:
 
     Every physics tick (1 kHz, the paper's haptic loop), on the true state of that tick:
     the team's sphere cover is posed, the camera renders it, the operator acts on the
-    probe, the clearance to the box and the ground is taken, the feedback (21)-(26) is
-    computed and the device (7) is stepped; a sphere touching an obstacle ends the sample
-    (COLLIDED), the object CoM within ``completion_radius`` of the target too (COMPLETED).
+    probe, the clearance to the box and the ground is taken; the slave sends clearance and
+    object motion over the backward channel, the feedback (21)-(26) is computed on what
+    the master received, the device (7) is stepped and its reference goes over the forward
+    channel (delay, jitter, loss: :func:`cooptele.sim.delay.channel_step`). A sphere
+    touching an obstacle ends the sample (COLLIDED), the object CoM within
+    ``completion_radius`` of the target too (COMPLETED).
 
     Attributes:
       mp: MissionParams.
       subject: OperatorParams of this sample's operator.
       grasp: the true Grasp (the team cover's vehicle joints).
       rigid_c, rigid_r: object-frame sphere cover of the object and tool rods (true grasp).
+      link: PlantParams (its channel fields: switch, delays in ticks, loss).
+      link_key: the channel's PRNG key (raw or typed, as the operator's).
       dt: static, the physics (haptic) step, s.
       control_every: static, physics steps per control period.
     """
@@ -376,6 +335,8 @@ class OperatorSource:
     grasp: Grasp
     rigid_c: jax.Array
     rigid_r: jax.Array
+    link: PlantParams
+    link_key: jax.Array
     dt: float = static_field()
     control_every: int = static_field()
 
@@ -383,10 +344,8 @@ class OperatorSource:
         return ~state.mis.invalid_start
 
     def reference(self, state: MissionState, xs):
-        ds = state.dev
-        dtype = ds.x_d.dtype
-        return pose.PoseRef(p=ds.x_d, v=dv.reference_rate(self.mp.device, ds), R=jnp.eye(3, dtype=dtype),
-                            w=jnp.zeros(3, dtype))
+        dtype = state.x_ref.dtype
+        return pose.PoseRef(p=state.x_ref[:3], v=state.x_ref[3:], R=jnp.eye(3, dtype=dtype), w=jnp.zeros(3, dtype))
 
     def tick(self, state: MissionState, data, s: TeamState, tick, active):
         """One tick on the true state ``s``: (state', still flying, HapticLog)."""
@@ -398,9 +357,17 @@ class OperatorSource:
         os_, f_h = op.operator_step(subject, state.op, obs, dv.probe_of(ds), dt)
         c = co.clearance(centres, radii, vels, env)
         v_d = dv.reference_rate(dev, ds)
-        terms = fb.feedback_force(mp.feedback, ds.x_m, ds.v_m, c.d, c.n_o, c.v, ds.x_d, v_d, s.p, s.v,
-                                  dev.force_limit)  # fmt: skip
+        ln = self.link
+        on = ln.on_channel > 0.5
+        ch_d, ch_j = ln.channel_delay.astype(jnp.int32), ln.channel_jitter.astype(jnp.int32)
+        k_b, k_f = jax.random.split(jax.random.fold_in(self.link_key, tick))
+        bwd, got = delay.channel_step(state.bwd, _slave_packet(c, s), tick, ch_d, ch_j,
+                                      ln.channel_loss, k_b, on)  # fmt: skip
+        terms = fb.feedback_force(mp.feedback, ds.x_m, ds.v_m, got[0], got[1:4], got[4], ds.x_d, v_d,
+                                  got[5:8], got[8:11], dev.force_limit)  # fmt: skip
         ds_new = dv.device_step(dev, ds, f_h, terms.f_c, dt)
+        fwd, x_ref = delay.channel_step(state.fwd, _master_packet(dev, ds_new), tick, ch_d, ch_j,
+                                        ln.channel_loss, k_f, on)  # fmt: skip
 
         a = state.mis
         t = tick.astype(radii.dtype) * dt
@@ -441,7 +408,9 @@ class OperatorSource:
             f_e=terms.f_e, f_c=terms.f_c, d=c.d, d_res=terms.d_res, v_o=c.v, part=c.index,
             obstacle=c.obstacle, visible=obs.visible, p_hat=os_.p_hat, active=active,
         )  # fmt: skip
-        new = MissionState(dev=select(still, ds_new, ds), op=select(still, os_, state.op), mis=mis)
+        new = MissionState(dev=select(still, ds_new, ds), op=select(still, os_, state.op), mis=mis,
+                           fwd=select(still, fwd, state.fwd), bwd=select(still, bwd, state.bwd),
+                           x_ref=jnp.where(still, x_ref, state.x_ref))  # fmt: skip
         return new, still, log
 
     def end_period(self, before: MissionState, after: MissionState, keep, diverge, k):
@@ -468,11 +437,17 @@ def mission_start(model: mjx.Model, params: FlightParams, mp: MissionParams, sam
         ds = jax.tree.map(lambda x: x.astype(dtype), dv.device_init(mp.device, data.qpos[0:3]))
         dist0 = so3.safe_norm(data.qpos[0:3] - mp.env.target, 1e-12)
         rc, rr = rigid_cover(mp, grasp)
-        centres, radii, vels, _ = team_spheres(mp, grasp, rc, rr, truth(data, grasp))
-        d0 = co.clearance(centres, radii, vels, mp.env).d
-        source = OperatorSource(mp=mp, subject=subject, grasp=grasp, rigid_c=rc, rigid_r=rr, dt=params.dt,
-                                control_every=params.control_every)
-        return source, MissionState(dev=ds, op=op.operator_init(subject, key), mis=_acc_init(dtype, dist0, d0, mp.env))
+        centres, radii, vels, _ = team_spheres(mp, grasp, rc, rr, truth_of(data, grasp))
+        s0 = truth_of(data, grasp)
+        c0 = co.clearance(centres, radii, vels, mp.env)
+        link_key = jax.random.fold_in(key, LINK_STREAM)
+        source = OperatorSource(mp=mp, subject=subject, grasp=grasp, rigid_c=rc, rigid_r=rr, link=params.plant,
+                                link_key=link_key, dt=params.dt, control_every=params.control_every)
+        m0 = _master_packet(mp.device, ds)
+        return source, MissionState(
+            dev=ds, op=op.operator_init(subject, key), mis=_acc_init(dtype, dist0, c0.d, mp.env),
+            fwd=delay.channel_init(m0, CHANNEL_BUFFER), bwd=delay.channel_init(_slave_packet(c0, s0), CHANNEL_BUFFER),
+            x_ref=m0)  # fmt: skip
 
     return episode.begin(model, params, sample, make_source)
 
