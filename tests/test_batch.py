@@ -122,6 +122,25 @@ def _write(tmp_path, body: dict) -> Path:
     return path
 
 
+def test_a_sweep_flies_its_configs_offsets_unless_it_draws_them(tmp_path):
+    """Without random.contacts.offsets every sample has its point's contacts.offsets
+    (nominal when a point has none); with it, a draw."""
+    import jax
+
+    from cooptele.batch.engine import Engine
+
+    given = [[0.01, 0.0], [0.0, -0.01], [-0.005, 0.005]]
+    body = {"grid": {"contacts.offsets": [None, given]}, "overrides": {"flight.duration": 0.1}}
+    e = Engine(load_sweep(_write(tmp_path, body)), jax.local_devices()[:1])
+    for point, want in enumerate((np.zeros((3, 2)), given)):
+        np.testing.assert_array_equal(np.asarray(e._inputs(point, 1)[1].offsets), want)
+    e = Engine(load_sweep(_write(tmp_path, {**body, "random": {"contacts.offsets": {"disc": 0.1}}})),
+               jax.local_devices()[:1])
+    for point in (0, 1):
+        off = np.asarray(e._inputs(point, 1)[1].offsets)
+        assert np.all(off != np.asarray(given)) and np.all(np.linalg.norm(off, axis=1) <= 0.03)
+
+
 @pytest.mark.parametrize(
     "body, message",
     [

@@ -68,6 +68,9 @@ class Engine:
         self.params = _stack([s.params for s in setups])
         self.ref_p = jnp.stack([s.ref_p for s in setups])
         self.ref_v = jnp.stack([s.ref_v for s in setups])
+        # a sample's contact offsets: drawn when the sweep has random.contacts.offsets, else its
+        # point's contacts.offsets (nominal when the config has none)
+        self.base_offsets = jnp.stack([jnp.asarray(s.sample().offsets, self.dtype) for s in setups])
         self.offset_radius = jnp.asarray(
             [self._disc(c) * c.object.characteristic_size for c in self.sweep.configs], self.dtype)
         if self.sweep.spec.mode == "mission":
@@ -98,7 +101,7 @@ class Engine:
     def _inputs(self, point, j):
         key = jax.random.fold_in(jax.random.key(self.sweep.spec.seed), j)
         params = jax.tree.map(lambda x: x[point], self.params)
-        offsets = jnp.zeros((self.n, 2), self.dtype)
+        offsets = self.base_offsets[point]
         drawn = {}
         for a, (path, dist) in enumerate(sorted(self.sweep.spec.random.items())):
             k = jax.random.fold_in(key, a)
