@@ -1,5 +1,7 @@
 # The teleoperated mission of Sec. IV: configs/paper.yaml plus a 60 s mission
-# time limit and the master side written out (all values = the schema defaults).
+# time limit and the master side written out (all values = the schema defaults),
+# without paper.yaml's explicit contact offsets: nominal contacts, or a draw per
+# subject (`cooptele mission --seed`, `cooptele study`, mission sweeps).
 name: mission
 precision: float64
 object:

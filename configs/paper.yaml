@@ -24,6 +24,13 @@ contacts:
   heights: 0.0              # ... at the height of its CoM
   tool_length: 0.25         # m, along the outward normal
   offset_fraction: 0.10     # "up to 10 % uncertainty (with respect to the object size)"
+  # The true contacts of the paper's typical trial (Figs. 6-8): one draw of 10 %
+  # offsets (m, tangential arc and vertical; 98 %, 56 % and 81 % of the 3 cm bound),
+  # cooptele.model.geometry.sample_offsets(jax.random.key(0), 3, 0.10 * 0.30) in
+  # float64, rounded to 0.01 mm: what `cooptele fly --offsets random --seed 0` draws.
+  # The controllers know only the nominal grasp. Nominal contacts: --offsets nominal
+  # (fly) or --set contacts.offsets=null (any command, and with another vehicles.count).
+  offsets: [[0.02584, 0.01434], [0.01496, -0.00775], [-0.00246, -0.02427]]
   adhesion:
     k_m: 120.0              # N: 80 mm suction cup at -25 kPa
     mu_s: 0.6

@@ -71,7 +71,7 @@ CASES = {
                       "object.shape: unknown shape 'torus'"),
     "unknown allocator": (lambda t, o: ["fly", PAPER_PATH, "--set", "allocation.solver=qp", "--out", o],
                           "allocation.solver: unknown allocator 'qp'"),
-    "rotor discs overlap": (lambda t, o: ["fly", PAPER_PATH, "--set", "vehicles.count=5", "--out", o],
+    "rotor discs overlap": (lambda t, o: ["fly", PAPER_PATH, "--set", "vehicles.count=5", "--set", "contacts.offsets=null", "--out", o],
                             "use contacts.tool_length >= 0.27"),
     "absurd tool length": (lambda t, o: ["fly", PAPER_PATH, "--set", "contacts.tool_length=1e6", "--out", o],
                            "contacts.tool_length: Input should be less than or equal to 5"),

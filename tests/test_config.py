@@ -21,6 +21,22 @@ def test_paper_config_loads_with_the_papers_numbers():
     assert team_radius(cfg) == pytest.approx(0.60, abs=1e-9)
 
 
+def test_paper_config_flies_the_documented_draw_of_10_percent_offsets():
+    """contacts.offsets of configs/paper.yaml: sample_offsets(key(0), 3, 0.10 x 0.30 m) in
+    float64 (what ``fly --offsets random --seed 0`` draws), rounded to 0.01 mm."""
+    import jax
+    import numpy as np
+
+    from cooptele.model.geometry import sample_offsets
+
+    cfg = load_config(ROOT / "configs/paper.yaml")
+    bound = cfg.contacts.offset_fraction * cfg.object.characteristic_size
+    drawn = np.asarray(sample_offsets(jax.random.key(0), cfg.vehicles.count, bound))
+    assert drawn.dtype == np.float64
+    np.testing.assert_allclose(np.asarray(cfg.contacts.offsets), drawn, rtol=0, atol=5e-6 + 1e-12)
+    assert np.all(np.linalg.norm(np.asarray(cfg.contacts.offsets), axis=1) <= bound)
+
+
 @pytest.mark.parametrize(
     "raw, key, rule",
     [

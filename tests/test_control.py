@@ -12,7 +12,7 @@ from helpers import fly, paper_setup
 
 def test_hover_balances_weight_and_holds_within_1mm_for_5s():
     s = paper_setup(duration=5.0, **{"reference.kind": "hover"})
-    m, log = fly(s, s.sample())
+    m, log = fly(s, s.sample(np.zeros((3, 2))))  # nominal contacts: the symmetric grasp
     cfg = s.cfg
     weight = (cfg.object.mass + 3 * cfg.vehicles.mass) * 9.81
     f = np.asarray(log.f_alloc)  # (K, n, 3) world
@@ -29,7 +29,7 @@ def test_hover_balances_weight_and_holds_within_1mm_for_5s():
 
 def test_attitude_controller_recovers_30deg_tilt_within_1deg_in_1s():
     s = paper_setup(duration=2.0, **{"reference.kind": "hover"})
-    sample = s.sample()
+    sample = s.sample(np.zeros((3, 2)))  # nominal contacts
     ep, carry = loop.start(s.model, s.params, sample)
     tilt = so3.mat_to_quat(so3.rot_axis_angle(jnp.array([1.0, 1.0, 0.0]) / jnp.sqrt(2.0), jnp.deg2rad(30.0)))
     d = carry.data

@@ -52,8 +52,9 @@ def test_segments_fly_the_same_steps_as_one_scan():
 @pytest.mark.parametrize(
     "over",
     [
-        pytest.param({"vehicles.count": 4}, id="n4"),
-        pytest.param({"vehicles.count": 5, "contacts.tool_length": 0.35}, id="n5", marks=pytest.mark.slow),
+        pytest.param({"vehicles.count": 4, "contacts.offsets": None}, id="n4"),  # the paper's offsets are for 3
+        pytest.param({"vehicles.count": 5, "contacts.tool_length": 0.35, "contacts.offsets": None}, id="n5",
+                     marks=pytest.mark.slow),
         pytest.param({"object.shape": "box", "object.size": [0.24, 0.24, 0.30]}, id="box"),
         pytest.param({"object.shape": "sphere", "object.size": [0.14], "contacts.heights": 0.03}, id="sphere",
                      marks=pytest.mark.slow),

@@ -16,6 +16,7 @@ from helpers import paper_cfg, paper_setup
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+NOMINAL = np.zeros((3, 2))  # nominal contacts: the missions below test the mission, not the grasp
 
 
 def _mean_subject(cfg, mp):
@@ -47,7 +48,7 @@ def test_one_batch_completes_fails_and_switches_feedback_by_its_weights(world):
     off_a = ms.feedback_off(mp.feedback)
     off_b = ms.feedback_off(mp.feedback.replace(k_1=3 * mp.feedback.k_1, k_h=0.5 * mp.feedback.k_h,
                                                 f_o_max=jnp.asarray(9.0)))  # fmt: skip
-    cohort = ch.Cohort(sample=_rows([s.sample()] * 4), subject=_rows([good, bad, good, good]),
+    cohort = ch.Cohort(sample=_rows([s.sample(NOMINAL)] * 4), subject=_rows([good, bad, good, good]),
                        key=jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(0), jax.random.PRNGKey(4),
                                       jax.random.PRNGKey(4)]))  # fmt: skip
     fbp = ch.stack_feedback([mp.feedback, ms.feedback_off(mp.feedback), off_a, off_b])
@@ -87,7 +88,7 @@ def test_gradient_of_smooth_mission_loss_wrt_feedback_gain_and_kp_is_finite(worl
         k1, kp = theta
         m = mp.replace(feedback=mp.feedback.replace(k_1=k1 * jnp.ones(3)))
         p = s.params.replace(gains=s.params.gains.replace(kp=s.params.gains.kp.at[:3].set(kp)))
-        met, _ = ms.fly_mission(s.model, p, m, s.sample(), subj, key, record=False)
+        met, _ = ms.fly_mission(s.model, p, m, s.sample(NOMINAL), subj, key, record=False)
         return (met.flight.loss_tracking + met.loss_distance + met.loss_clearance
                 - met.smooth_completion + 1e-3 * met.effort_sq_N2s)  # fmt: skip
 
@@ -125,7 +126,7 @@ def test_an_invalid_start_is_flagged_and_does_not_fly(world):
     mp = ms.mission_params(cfg, time_limit=40.0)  # the shapes of the batch above: one compiled program
     near = mp.replace(env=mp.env.replace(box_center=mp.env.box_center + jnp.array([0.5, 0.0, 0.0])))
     good = _mean_subject(cfg, near)
-    cohort = ch.Cohort(sample=_rows([s.sample()] * 4), subject=_rows([good] * 4),
+    cohort = ch.Cohort(sample=_rows([s.sample(NOMINAL)] * 4), subject=_rows([good] * 4),
                        key=jnp.stack([jax.random.PRNGKey(i) for i in range(4)]))
     met = jax.device_get(ch.BatchRunner(s, near, segment=1000).run(cohort, ch.stack_feedback([near.feedback] * 4)))
     assert all(ms.Outcome(int(o)) == ms.Outcome.INVALID_START for o in met.outcome)
