@@ -29,6 +29,42 @@ def test_fly_writes_trajectory_metrics_config_and_figures(tmp_path):
     assert np.abs(np.asarray(met["contact_offsets_m"])).max() > 0  # --offsets random was flown
 
 
+def test_fly_flies_the_configs_offsets_and_marks_a_divergence_on_its_figures(tmp_path, monkeypatch):
+    """configs/paper.yaml flies its 10 % contact offsets by default; a flight that leaves
+    flight.divergence_error exits 1 saying why, and its figures carry the verdict and a
+    line at the divergence time (the program of the test above: only traced values differ)."""
+    from cooptele.config import load_config
+    from cooptele.reports import figures as figs
+
+    drawn = {}
+    save = figs.save_figure
+
+    def keep(fig, path, **kw):
+        drawn[path.name] = fig
+        save(fig, path, **kw)
+
+    monkeypatch.setattr(figs, "save_figure", keep)
+    out = tmp_path / "fly"
+    res = CliRunner().invoke(app, ["fly", PAPER, "--out", str(out), "--set", "flight.duration=1.0",
+                                   "--set", "flight.divergence_error=5e-4", "--chunk", "1.0"])
+    assert res.exit_code == 1, res.output
+    met = json.loads((out / "metrics.json").read_text())
+    assert met["outcome"] == "DIVERGED" and 0 < met["diverged_time_s"] < 1.0
+    assert "verdict DIVERGED" in res.output and f"diverged at t = {met['diverged_time_s']:.2f} s" in res.output
+    np.testing.assert_allclose(met["contact_offsets_m"], load_config(PAPER).contacts.offsets)
+    label = f"DIVERGED at {met['diverged_time_s']:.2f} s"
+    assert set(drawn) == {"fig6_path_errors.png", "fig7_wrench_allocation.png", "fig8_attitude_motors.png",
+                          "constraint_margins.png"}
+    for name, fig in drawn.items():
+        assert label in fig._suptitle.get_text(), name
+        marks = [ln for a in fig.axes for ln in a.get_lines()
+                 if ln.get_label() == label and np.allclose(ln.get_xdata(), met["diverged_time_s"])]
+        assert marks, name
+    tau = drawn["fig7_wrench_allocation.png"].axes[1]  # the object torque: real, with the offsets
+    assert tau.get_title().startswith("(b)")
+    assert max(np.abs(ln.get_ydata()).max() for ln in tau.get_lines()[:3]) > 1e-3
+
+
 def test_mission_writes_the_haptic_side_too(tmp_path):
     out = tmp_path / "mission"
     res = CliRunner().invoke(app, ["mission", str(ROOT / "configs" / "mission.yaml"), "--out", str(out),

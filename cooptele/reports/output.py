@@ -22,5 +22,5 @@ def write_flight(out: Path, arrays: dict, cfg, metrics: dict, figures: bool = Tr
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
     written = [out / "trajectory.npz", out / "config.yaml", out / "metrics.json"]
     if figures:
-        written += figs.write_all(arrays, cfg, out)
+        written += figs.write_all(arrays, cfg, out, metrics)
     return written
