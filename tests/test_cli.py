@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import yaml
 from typer.testing import CliRunner
 
 from cooptele.cli import app
@@ -27,6 +28,9 @@ def test_fly_writes_trajectory_metrics_config_and_figures(tmp_path):
     traj = np.load(out / "trajectory.npz")
     assert traj["p"].shape == (100, 3) and traj["chi"].shape == (100, 3, 8)
     assert np.abs(np.asarray(met["contact_offsets_m"])).max() > 0  # --offsets random was flown
+    # ... and the config written beside it says so: `fly config.yaml` flies the same contacts
+    written = yaml.safe_load((out / "config.yaml").read_text())
+    np.testing.assert_array_equal(written["contacts"]["offsets"], met["contact_offsets_m"])
 
 
 def test_fly_flies_the_configs_offsets_and_marks_a_divergence_on_its_figures(tmp_path, monkeypatch):

@@ -1,6 +1,7 @@
 """``cooptele fly CONFIG --out DIR``: one scripted flight.
 
-Writes the trajectory (``trajectory.npz``), the resolved config (``config.yaml``),
+Writes the trajectory (``trajectory.npz``), the resolved config (``config.yaml``: its
+``contacts.offsets`` those flown, so that ``fly config.yaml`` flies the same flight),
 ``metrics.json`` (named, with units) and the figures.
 """
 
@@ -55,6 +56,11 @@ def fly(
     else:
         off = None
     sample = s.sample(off)
+    if off is not None:  # the config written beside the flight says which contacts it flew
+        from cooptele.config import validate
+
+        cfg = validate(cfg.model_dump(), {"contacts.offsets": None if offsets == Offsets.nominal
+                                          else np.asarray(off).tolist()})
 
     start = jax.jit(loop.start)
     advance = jax.jit(loop.advance, static_argnames="record")
