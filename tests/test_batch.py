@@ -153,7 +153,8 @@ def test_a_sweep_flies_its_configs_offsets_unless_it_draws_them(tmp_path):
         ({"random": {"gains.epsilon": {"normal": [1.0, -1.0]}}}, "random.gains.epsilon.normal: std must be > 0"),
         ({"random": {"gains.epsilon": {"beta": [1, 2]}}}, "random.gains.epsilon: expected one of"),
         ({"grid": {"gains.epsilon": [-1.0]}}, "grid {'gains.epsilon': -1.0}: gains.epsilon: Input should be greater than or equal to 0"),
-        ({"grid": {"vehicles.count": [3, 4]}}, "grid: an axis changes a static size"),
+        ({"grid": {"vehicles.count": [3, 4]}, "overrides": {"contacts.offsets": None}},  # paper.yaml's are for 3
+         "grid: an axis changes a static size"),
         ({"timeseries": {"fields": ["pos_error"]}}, "timeseries.fields: unknown field 'pos_error'; known: t, p,"),
         ({"timeseries": {"every": 0}}, "timeseries.every: Input should be greater than 0"),
         ({"time_limit": 5.0}, "time_limit: only for mode: mission"),
