@@ -95,6 +95,7 @@ def fly_rows(base, rows: dict, samples: int, seed: int):
         res[k] = {"tracking_performance_m": m.tracking_performance_m, "max_position_error_m": m.max_position_error_m,
                   "max_attitude_error_deg": m.max_attitude_error_deg,
                   "worst_cone_margin_N": m.worst_margin[:, 0], "diverged": m.diverged,
+                  "max_rotor_thrust_N": m.max_rotor_thrust_N,
                   "violation_fraction_any": m.violation_fraction.max(-1)}
     return res, wall
 
@@ -108,14 +109,16 @@ def summarize(res):
     return {k: {m: _stats(v) for m, v in r.items()} for k, r in res.items()}
 
 
-def table(summary, title, cols=("tracking_performance_m", "max_position_error_m", "max_attitude_error_deg")):
+def table(summary, title, cols=("tracking_performance_m", "max_position_error_m", "max_attitude_error_deg",
+                               "max_rotor_thrust_N", "diverged")):
     head = {"tracking_performance_m": "tracking (1/t_f) int |x~| dt, m", "max_position_error_m": "max |x~|, m",
             "max_attitude_error_deg": "max attitude error, deg", "violation_fraction_any": "steps violating (13)",
-            "diverged": "diverged"}
+            "diverged": "diverged", "max_rotor_thrust_N": "max rotor thrust, N (limit 7)"}
     lines = [f"### {title}", "", "| | " + " | ".join(head[c] for c in cols) + " |",
              "| --- |" + " --- |" * len(cols)]
     for k, r in summary.items():
-        cells = [f"{r[c]['mean']:.4g} [{r[c]['q05']:.3g}, {r[c]['q95']:.3g}]" for c in cols]
+        cells = [f"{r[c]['mean']:.0%}" if c in ("diverged", "violation_fraction_any") else
+                 f"{r[c]['mean']:.4g} [{r[c]['q05']:.3g}, {r[c]['q95']:.3g}]" for c in cols]
         lines.append(f"| {k} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -157,7 +160,8 @@ def main(argv=None):
         report["epsilon"] = summarize(res)
         report["epsilon_scenario"] = STRESSED
         md.append(table(report["epsilon"], f"epsilon on a constrained scenario ({STRESSED})",
-                        cols=("tracking_performance_m", "max_position_error_m", "violation_fraction_any")))
+                        cols=("tracking_performance_m", "max_position_error_m", "max_rotor_thrust_N",
+                              "violation_fraction_any", "diverged")))
     (a.out / "plant_effects.json").write_text(json.dumps(report, indent=1))
     (a.out / "plant_effects.md").write_text("\n".join(md))
     print("\n".join(md))

@@ -1,5 +1,7 @@
-"""jax.grad through the whole closed loop (MJX physics, controllers, allocation)
-against central finite differences in float64."""
+"""jax.grad through the whole closed loop (MJX physics, controllers, allocation, and every
+plant effect: rotor lag and delay, sensor noise with the sample's fixed key, the
+estimator's latency line, object mismatch, joint friction) against central finite
+differences in float64."""
 
 import jax
 import jax.numpy as jnp
@@ -16,7 +18,10 @@ REL = 1e-3
 @pytest.fixture(scope="module")
 def problem():
     s = paper_setup(duration=2.0)
-    sample = loop.Sample(offsets=jnp.array([[0.03, 0.0], [-0.021, 0.021], [0.0, -0.03]]))
+    pp = s.params.plant
+    assert all(float(x) == 1.0 for x in (pp.on_actuators, pp.on_sensing, pp.on_mismatch, pp.on_joints))
+    sample = loop.Sample(offsets=jnp.array([[0.03, 0.0], [-0.021, 0.021], [0.0, -0.03]]),
+                         key=jax.random.PRNGKey(5))
     g0 = s.params.gains
 
     def unpack(theta):

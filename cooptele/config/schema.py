@@ -238,5 +238,6 @@ class ScenarioConfig(_Strict):
         if isinstance(c.heights, tuple) and len(c.heights) != n:
             raise ValueError(f"contacts.heights: need {n} values (vehicles.count), got {len(c.heights)}")
         if c.offsets is not None and len(c.offsets) != n:
-            raise ValueError(f"contacts.offsets: need {n} pairs (vehicles.count), got {len(c.offsets)}")
+            raise ValueError(f"contacts.offsets: need {n} pairs (vehicles.count), got {len(c.offsets)}; "
+                             "set contacts.offsets=null for the nominal contacts")
         return self
