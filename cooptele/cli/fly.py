@@ -29,7 +29,7 @@ def fly(
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("runs/flight"),
     overrides: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=VALUE override, repeatable")] = None,
     offsets: Annotated[Offsets, typer.Option(help="true contact offsets")] = Offsets.config,
-    seed: Annotated[int, typer.Option(min=0, help="PRNG seed for --offsets random")] = 0,
+    seed: Annotated[int, typer.Option(min=0, help="PRNG seed for --offsets random (the plant's random effects: plant.seed)")] = 0,
     chunk: Annotated[float, typer.Option(min=0.01, max=600, help="s of simulated time per progress update")] = 4.0,
     figures: Annotated[bool, typer.Option(help="write the figures")] = True,
 ) -> None:

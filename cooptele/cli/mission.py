@@ -36,7 +36,7 @@ def mission(
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("runs/mission"),
     overrides: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=VALUE override, repeatable")] = None,
     feedback: Annotated[bool, typer.Option("--feedback/--no-feedback", help="haptic feedback on the master")] = True,
-    seed: Annotated[Optional[int], typer.Option(min=0, help="draw the subject, its noise and the contact offsets from this seed; default: the mean subject, the config's contacts.offsets (nominal when absent), noise key 0")] = None,
+    seed: Annotated[Optional[int], typer.Option(min=0, help="draw the subject, its noise, the contact offsets and the plant's random effects from this seed; default: the mean subject, the config's contacts.offsets (nominal when absent), noise key 0, plant.seed")] = None,
     time_limit: Annotated[Optional[float], typer.Option(min=0.01, max=3600, help="s, mission time limit (default: flight.duration)")] = None,
     chunk: Annotated[float, typer.Option(min=0.01, max=600, help="s of simulated time per progress update")] = 5.0,
     figures: Annotated[bool, typer.Option(help="write the figures")] = True,
