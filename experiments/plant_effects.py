@@ -111,7 +111,7 @@ def summarize(res):
 
 def table(summary, title, cols=("tracking_performance_m", "max_position_error_m", "max_attitude_error_deg",
                                "max_rotor_thrust_N", "diverged")):
-    head = {"tracking_performance_m": "tracking (1/t_f) int |x~| dt, m", "max_position_error_m": "max |x~|, m",
+    head = {"tracking_performance_m": "tracking (1/t_f) ∫‖x̃‖dt, m", "max_position_error_m": "max ‖x̃‖, m",
             "max_attitude_error_deg": "max attitude error, deg", "violation_fraction_any": "steps violating (13)",
             "diverged": "diverged", "max_rotor_thrust_N": "max rotor thrust, N (limit 7)"}
     lines = [f"### {title}", "", "| | " + " | ".join(head[c] for c in cols) + " |",

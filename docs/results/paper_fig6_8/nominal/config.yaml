@@ -95,6 +95,7 @@ flight:
 master:
   model: omega.3
   mass: 0.2
+  hand_mass: 0.3
   damping: 0.5
   coulomb: 0.05
   coulomb_vel: 0.001
@@ -275,3 +276,35 @@ operator:
     left: 0.15
     right: 0.6
   buffer_len: 512
+plant:
+  seed: 0
+  actuators:
+    enabled: true
+    time_constant: 0.03
+    rate_limit: 100.0
+    thrust_coefficient_std: 0.03
+    delay: 0.005
+  sensing:
+    enabled: true
+    source: mocap
+    position_noise: null
+    attitude_noise_deg: null
+    latency: null
+    max_acceleration: 3.0
+    vehicle_attitude_noise_deg: 0.3
+    gyro_noise: 0.01
+  mismatch:
+    enabled: true
+    mass_std: 0.1
+    inertia_std: 0.15
+    com_offset_std: 0.005
+  joints:
+    enabled: true
+    damping: 0.002
+    friction: 0.01
+    friction_speed: 0.05
+channel:
+  enabled: true
+  delay: 0.01
+  jitter: 0.005
+  loss: 0.01
