@@ -15,6 +15,7 @@ import yaml
 from typer.testing import CliRunner
 
 from cooptele.batch import load_sweep, run
+from cooptele.batch.engine import plant_key
 from cooptele.batch.store import chunk_path
 from cooptele.config import ConfigError
 
@@ -218,7 +219,7 @@ def test_shipped_epsilon_grid_with_timeseries_equal_to_the_flight_log_downsample
     row = res[res["sample"] == g].iloc[0]
     s = build.setup(sw.configs[g // sw.spec.samples])
     off = np.array([[row[f"offset{i}_t_m"], row[f"offset{i}_z_m"]] for i in range(3)])
-    m, log = fly(s, s.sample(off))
+    m, log = fly(s, s.sample(off, key=plant_key(sw.spec.seed, g % sw.spec.samples)))
     mine = ts[ts["sample"] == g]
     np.testing.assert_array_equal(mine["step"].to_numpy(), np.arange(0, K, every))
     np.testing.assert_allclose(mine["pos_err"].to_numpy(), np.asarray(log.pos_err)[::every], rtol=1e-9, atol=1e-12)

@@ -39,6 +39,13 @@ _OPERATOR_STREAM = 1_000_003  # fold_in tag of the operator's keys (random axes 
 _PLANT_STREAM = 1_000_033  # fold_in tag of the plant's random effects
 
 
+def plant_key(seed: int, j):
+    """The raw PRNG key of the plant's random effects of draw ``j`` of a sweep with ``seed``
+    (every grid point's draw j shares it): re-fly a row with ``Sample(offsets, key)``."""
+    key = jax.random.fold_in(jax.random.key(seed), j)
+    return jax.random.key_data(jax.random.fold_in(key, _PLANT_STREAM))
+
+
 def _stack(trees):
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
@@ -116,8 +123,7 @@ class Engine:
             new = x if old.ndim == 0 else old * x  # a vector gain is scaled by the draw
             params = params.replace(**{group: g.replace(**{leaf: new.astype(old.dtype)})})
             drawn[path] = x
-        plant_key = jax.random.key_data(jax.random.fold_in(key, _PLANT_STREAM))
-        return params, loop.Sample(offsets=offsets, key=plant_key), drawn
+        return params, loop.Sample(offsets=offsets, key=plant_key(self.sweep.spec.seed, j)), drawn
 
     def _one_mission(self, model, params, sample, drawn, point, j):
         """The teleoperated mission: subject and operator noise from (seed, j) alone."""
