@@ -36,7 +36,7 @@ gains:
   k_r: [3.0, 3.0, 1.0]        # N m/rad: 20 rad/s roll/pitch loop at 100 Hz
   k_omega: [0.2, 0.2, 0.12]   # N m s/rad
 allocation:
-  solver: closed_form
+  solver: ipm
 rates:
   physics_dt: 0.001         # s, 1 kHz
   control_every: 10         # control and allocation at 100 Hz

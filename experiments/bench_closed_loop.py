@@ -86,7 +86,10 @@ def _config(path, precision, plant="ideal"):
     from cooptele.config.plant_schema import IDEAL
 
     cfg = load_config(path)
-    return validate(cfg.model_dump(), {"precision": precision, **(IDEAL if plant == "ideal" else {})})
+    # the closed-form allocation (15) of the baseline; the constrained allocator's cost in
+    # the loop is experiments/bench_ipm_loop.py's
+    over = {"precision": precision, "allocation.solver": "closed_form"}
+    return validate(cfg.model_dump(), {**over, **(IDEAL if plant == "ideal" else {})})
 
 
 # --------------------------------------------------------------------------- JAX side

@@ -8,7 +8,12 @@ attitude errors and the worst joint-cone margin:
 * **ablation**: the ideal team, each effect alone, every effect, every effect but one;
 * **scenarios**: heavier load, lighter or more vehicles, slower rotors, lower gains,
   15 % offsets, all with every effect on, beside the ideal team;
-* **epsilon**: epsilon of (15) on a scenario where the constraints are active.
+* **epsilon**: epsilon of (15) on a scenario where the constraints are active, with the
+  allocation's side: the RMS step-to-step change of the allocated forces, the joint
+  cones' worst margin and the steps violating (13).
+
+A run of some ``--parts`` replaces those parts of an existing ``plant_effects.json`` in
+``--out`` and keeps the others; the markdown is written from the whole file.
 
 Rows that differ only in traced parameters share one compiled program (a vmap over
 rows x samples); a vehicle count is one more program.
@@ -32,7 +37,8 @@ import numpy as np  # noqa: E402
 from cooptele.config import load_config, validate  # noqa: E402
 from cooptele.config.plant_schema import IDEAL  # noqa: E402
 from cooptele.model.geometry import sample_offsets  # noqa: E402
-from cooptele.sim import build, loop  # noqa: E402
+from cooptele.sim import build, episode, loop  # noqa: E402
+from cooptele.sim import metrics as mx  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EFFECTS = {"actuators": "plant.actuators.enabled", "sensing": "plant.sensing.enabled",
@@ -56,8 +62,9 @@ SCENARIOS = {  # rows of the scenario table: (label, vehicle count, overrides)
     "6 vehicles": (6, {"vehicles.count": 6, "contacts.tool_length": 0.35}),
 }
 
-STRESSED = {"vehicles.cone_half_angle_deg": 10.0, "object.mass": 4.0}
-EPSILONS = (0.05, 0.2, 1.0, 5.0)
+STRESSED = {"object.mass": 4.0}  # the 4 kg object, with the joint cones of EPS_CONES
+EPS_CONES = (10.0, 15.0)  # deg: the cones exceeded most of the flight / active at times
+EPSILONS = (0.01, 0.2, 1.0, 5.0, 25.0)
 
 
 def _cfg(base, over):
@@ -82,12 +89,13 @@ def fly_rows(base, rows: dict, samples: int, seed: int):
     pk = jnp.stack(pkeys)
 
     def one(p, o, k):
-        m, _ = loop.fly(s0.model, p, loop.Sample(offsets=o, key=k), s0.ref_p, s0.ref_v, record=False)
-        return m
+        ep, carry = loop.start(s0.model, p, loop.Sample(offsets=o, key=k))
+        carry, _ = loop.advance(ep, carry, jnp.arange(s0.ref_p.shape[0]), s0.ref_p, s0.ref_v, False)
+        return episode.metrics(carry, p), mx.smooth(carry.acc).force_rate_N2
 
     f = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, 0, 0)), in_axes=(0, 0, 0)))
     t0 = time.perf_counter()
-    out = jax.device_get(f(P, off, pk))
+    out, rate = jax.device_get(f(P, off, pk))
     wall = time.perf_counter() - t0
     res = {}
     for i, k in enumerate(rows):
@@ -96,7 +104,8 @@ def fly_rows(base, rows: dict, samples: int, seed: int):
                   "max_attitude_error_deg": m.max_attitude_error_deg,
                   "worst_cone_margin_N": m.worst_margin[:, 0], "diverged": m.diverged,
                   "max_rotor_thrust_N": m.max_rotor_thrust_N,
-                  "violation_fraction_any": m.violation_fraction.max(-1)}
+                  "violation_fraction_any": m.violation_fraction.max(-1),
+                  "force_rate_rms_N": np.sqrt(np.asarray(rate)[i])}
     return res, wall
 
 
@@ -113,7 +122,8 @@ def table(summary, title, cols=("tracking_performance_m", "max_position_error_m"
                                "max_rotor_thrust_N", "diverged")):
     head = {"tracking_performance_m": "tracking (1/t_f) ∫‖x̃‖dt, m", "max_position_error_m": "max ‖x̃‖, m",
             "max_attitude_error_deg": "max attitude error, deg", "violation_fraction_any": "steps violating (13)",
-            "diverged": "diverged", "max_rotor_thrust_N": "max rotor thrust, N (limit 7)"}
+            "diverged": "diverged", "max_rotor_thrust_N": "max rotor thrust, N (limit 7)",
+            "force_rate_rms_N": "RMS change of f per step, N", "worst_cone_margin_N": "worst cone margin, N"}
     lines = [f"### {title}", "", "| | " + " | ".join(head[c] for c in cols) + " |",
              "| --- |" + " --- |" * len(cols)]
     for k, r in summary.items():
@@ -133,15 +143,16 @@ def main(argv=None):
     a.out.mkdir(parents=True, exist_ok=True)
     base = load_config(ROOT / "configs" / "paper.yaml")
     parts = a.parts.split(",")
-    report = {"samples": a.samples, "seed": a.seed, "config": "configs/paper.yaml", "solver": base.allocation.solver,
-              "jax": jax.__version__, "device": jax.devices()[0].device_kind}
-    md = [f"Scripted detour of configs/paper.yaml, {a.samples} draws of 10 % contact offsets (the same in "
-          f"every row), allocation `{base.allocation.solver}`; mean [5 %, 95 %] over the draws.\n"]
+    path = a.out / "plant_effects.json"
+    report = json.loads(path.read_text()) if path.is_file() else {}
+    if report and (report.get("samples"), report.get("seed")) != (a.samples, a.seed):
+        report = {}  # another draw: the kept parts would not share these samples
+    report.update({"samples": a.samples, "seed": a.seed, "config": "configs/paper.yaml",
+                   "solver": base.allocation.solver, "jax": jax.__version__, "device": jax.devices()[0].device_kind})
     if "ablation" in parts:
         res, wall = fly_rows(base, ABLATION, a.samples, a.seed)
         report["ablation"] = summarize(res)
         report["ablation_wall_s"] = wall
-        md.append(table(report["ablation"], "Ablation: which effect makes the error"))
     if "scenarios" in parts:
         groups = {}
         for label, (n, over) in SCENARIOS.items():
@@ -153,16 +164,23 @@ def main(argv=None):
             summ.update(summarize(res))
         order = [k for label in SCENARIOS for k in (label, label + " (ideal team)")]
         report["scenarios"] = {k: summ[k] for k in order}
-        md.append(table(report["scenarios"], "Scenarios, every effect on beside the ideal team"))
     if "epsilon" in parts:
-        rows = {f"epsilon {e:g}": {**STRESSED, "gains.epsilon": e} for e in EPSILONS}
+        rows = {f"{c:g} deg cone, epsilon {e:g}": {**STRESSED, "vehicles.cone_half_angle_deg": c, "gains.epsilon": e}
+                for c in EPS_CONES for e in EPSILONS}
         res, _ = fly_rows(base, rows, a.samples, a.seed)
         report["epsilon"] = summarize(res)
         report["epsilon_scenario"] = STRESSED
-        md.append(table(report["epsilon"], f"epsilon on a constrained scenario ({STRESSED})",
-                        cols=("tracking_performance_m", "max_position_error_m", "max_rotor_thrust_N",
-                              "violation_fraction_any", "diverged")))
-    (a.out / "plant_effects.json").write_text(json.dumps(report, indent=1))
+    md = [f"Scripted detour of configs/paper.yaml, {a.samples} draws of 10 % contact offsets (the same in "
+          f"every row), allocation `{report['solver']}`; mean [5 %, 95 %] over the draws.\n"]
+    if "ablation" in report:
+        md.append(table(report["ablation"], "Ablation: which effect makes the error"))
+    if "scenarios" in report:
+        md.append(table(report["scenarios"], "Scenarios, every effect on beside the ideal team"))
+    if "epsilon" in report:
+        md.append(table(report["epsilon"], f"epsilon on constrained scenarios ({report['epsilon_scenario']}, joint cones of {EPS_CONES} deg)",
+                        cols=("tracking_performance_m", "force_rate_rms_N", "worst_cone_margin_N",
+                              "max_rotor_thrust_N", "violation_fraction_any", "diverged")))
+    path.write_text(json.dumps(report, indent=1))
     (a.out / "plant_effects.md").write_text("\n".join(md))
     print("\n".join(md))
 

@@ -20,6 +20,11 @@ from cooptele.sim import metrics as mx
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = "configs/paper.yaml"
 SEGMENT = 100  # control steps per compiled call: 1 s at the paper's 100 Hz
+# Tests of what is not the allocation (controllers, MJX, shapes, the batch engine, the CLI's
+# plumbing) fly the closed form: the constrained allocator, the default, compiles into a
+# larger program that they would only pay for. The allocation's own tests, the paper's
+# flights (test_flight.py) and the gradients through the loop fly the default.
+CLOSED_FORM = {"allocation.solver": "closed_form"}
 
 _start = jax.jit(loop.start)
 _advance = jax.jit(loop.advance, static_argnames="record")

@@ -25,7 +25,7 @@ from cooptele.model import geometry, mjcf
 from cooptele.sim import build, episode, loop, plant
 from cooptele.sim import mission as ms
 
-from helpers import offsets_at_max, paper_setup
+from helpers import CLOSED_FORM, offsets_at_max, paper_setup
 
 from experiments import baseline_mission as bm
 from experiments import baseline_numpy as bl
@@ -42,7 +42,8 @@ COUNTS = ("saturation_count", "allocation_not_converged", "flown_time_s", "diver
 
 @pytest.fixture(scope="module")
 def world():
-    s = paper_setup(DURATION, **IDEAL)  # the baseline flies the ideal team of the paper's equations
+    # the numpy baseline implements the closed form on the ideal team of the paper's equations
+    s = paper_setup(DURATION, **IDEAL, **CLOSED_FORM)
     return s, bl.plan_from_setup(s), offsets_at_max(s.cfg, 2, seed=3)
 
 
@@ -147,7 +148,7 @@ MISSION_FLAGS = ("outcome", "completed", "collided", "diverged", "timed_out", "c
 
 @pytest.fixture(scope="module")
 def mission_world():
-    cfg = load_config(ROOT / "configs" / "mission.yaml", IDEAL)
+    cfg = load_config(ROOT / "configs" / "mission.yaml", {**IDEAL, **CLOSED_FORM})  # the baseline's team
     s = build.setup(cfg, MISSION_TIME_LIMIT)
     mp = ms.mission_params(cfg, time_limit=MISSION_TIME_LIMIT)
     subj = op.mean_subject(cfg.operator.to_params(mp.env))

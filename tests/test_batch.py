@@ -258,7 +258,7 @@ def test_study_cli_tiny_and_resumable(tmp_path):
 
     out = tmp_path / "study"
     args = ["study", str(ROOT / "configs/mission.yaml"), "--subjects", "2", "--chunk", "2", "--lanes", "2",
-            "--time-limit", "0.5", "--out", str(out)]  # fmt: skip
+            "--time-limit", "0.5", "--set", "allocation.solver=closed_form", "--out", str(out)]  # fmt: skip
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     table = json.loads((out / "table.json").read_text())

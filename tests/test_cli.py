@@ -71,8 +71,9 @@ def test_fly_flies_the_configs_offsets_and_marks_a_divergence_on_its_figures(tmp
 
 def test_mission_writes_the_haptic_side_too(tmp_path):
     out = tmp_path / "mission"
+    # the haptic side's plumbing: the closed form (tests/helpers.py, CLOSED_FORM)
     res = CliRunner().invoke(app, ["mission", str(ROOT / "configs" / "mission.yaml"), "--out", str(out),
-                                   "--time-limit", "0.5", "--chunk", "0.5"])
+                                   "--time-limit", "0.5", "--chunk", "0.5", "--set", "allocation.solver=closed_form"])
     assert res.exit_code == 0, res.output
     met = json.loads((out / "metrics.json").read_text())
     assert met["outcome"] == "TIMED_OUT" and met["time_limit_s"] == 0.5

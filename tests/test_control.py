@@ -8,14 +8,14 @@ from cooptele import so3
 from cooptele.config.plant_schema import IDEAL
 from cooptele.sim import loop
 
-from helpers import fly, paper_setup
+from helpers import CLOSED_FORM, fly, paper_setup
 
 # These check the controllers' equations on the ideal team (exact state, instant thrust,
 # the object the controllers know); the plant's effects are tests/test_plant.py's.
 
 
 def test_hover_balances_weight_and_holds_within_1mm_for_5s():
-    s = paper_setup(duration=5.0, **{"reference.kind": "hover"}, **IDEAL)
+    s = paper_setup(duration=5.0, **{"reference.kind": "hover"}, **IDEAL, **CLOSED_FORM)
     m, log = fly(s, s.sample(np.zeros((3, 2))))  # nominal contacts: the symmetric grasp
     cfg = s.cfg
     weight = (cfg.object.mass + 3 * cfg.vehicles.mass) * 9.81
@@ -32,7 +32,7 @@ def test_hover_balances_weight_and_holds_within_1mm_for_5s():
 
 
 def test_attitude_controller_recovers_30deg_tilt_within_1deg_in_1s():
-    s = paper_setup(duration=2.0, **{"reference.kind": "hover"}, **IDEAL)
+    s = paper_setup(duration=2.0, **{"reference.kind": "hover"}, **IDEAL, **CLOSED_FORM)
     sample = s.sample(np.zeros((3, 2)))  # nominal contacts
     ep, carry = loop.start(s.model, s.params, sample)
     tilt = so3.mat_to_quat(so3.rot_axis_angle(jnp.array([1.0, 1.0, 0.0]) / jnp.sqrt(2.0), jnp.deg2rad(30.0)))

@@ -8,7 +8,7 @@ import pytest
 from cooptele.config import validate
 from cooptele.sim import build, loop
 
-from helpers import fly, fly_batch, offsets_at_max, paper_cfg, paper_setup
+from helpers import CLOSED_FORM, fly, fly_batch, offsets_at_max, paper_cfg, paper_setup
 
 BOUND = 0.30  # m, "maximum position error less than 30 cm" (Sec. IV)
 
@@ -41,7 +41,7 @@ def test_flight_with_10_percent_contact_offsets_within_bound(setup):
 
 def test_segments_fly_the_same_steps_as_one_scan():
     """The suite's segmented flights (helpers.fly) against loop.fly's single scan."""
-    s = paper_setup(duration=2.0)
+    s = paper_setup(duration=2.0, **CLOSED_FORM)
     sample = s.sample(offsets_at_max(s.cfg, 1, seed=2)[0])
     m_one, _ = jax.jit(loop.fly, static_argnames="record")(s.model, s.params, sample, s.ref_p, s.ref_v, record=False)
     m_seg, _ = fly(s, sample, record=False)
@@ -61,7 +61,7 @@ def test_segments_fly_the_same_steps_as_one_scan():
     ],
 )
 def test_other_teams_and_shapes_fly_from_config_alone(over):
-    cfg = validate(paper_cfg().model_dump(), over)
+    cfg = validate(paper_cfg().model_dump(), {**over, **CLOSED_FORM})
     s = build.setup(cfg, duration=8.0)
     off = offsets_at_max(cfg, 1, seed=1)[0]
     m, log = fly(s, s.sample(off))

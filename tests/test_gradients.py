@@ -17,7 +17,7 @@ REL = 1e-3
 
 @pytest.fixture(scope="module")
 def problem():
-    s = paper_setup(duration=2.0)
+    s = paper_setup(duration=1.0)
     pp = s.params.plant
     assert all(float(x) == 1.0 for x in (pp.on_actuators, pp.on_sensing, pp.on_mismatch, pp.on_joints))
     sample = loop.Sample(offsets=jnp.array([[0.03, 0.0], [-0.021, 0.021], [0.0, -0.03]]),
@@ -35,6 +35,10 @@ def problem():
 
 
 METRICS = ("tracking_performance_m", "loss_tracking")
+# Central differences along one translational and one rotational entry of K_P and of K_D,
+# and epsilon (every entry of all 13 is FD-checked through the tuner's objective,
+# tests/test_tune.py): each coordinate costs two flights of the constrained allocation.
+CHECKED = (0, 4, 7, 11, 12)
 
 
 def test_grad_wrt_kp_kd_epsilon_matches_central_differences(problem):
@@ -50,14 +54,15 @@ def test_grad_wrt_kp_kd_epsilon_matches_central_differences(problem):
     jac = np.asarray(jax.jit(jax.jacrev(values))(theta))  # (2, 13)
     assert np.all(np.isfinite(jac))
     assert np.all(value > 0)
+    jac = jac[:, CHECKED]
     fd = np.zeros_like(jac)
-    for i in range(theta.shape[0]):
+    for col, i in enumerate(CHECKED):
         h = 1e-5 * max(1.0, abs(float(theta[i])))
         e = jnp.zeros_like(theta).at[i].set(h)
-        fd[:, i] = (np.asarray(f(theta + e)) - np.asarray(f(theta - e))) / (2 * h)
+        fd[:, col] = (np.asarray(f(theta + e)) - np.asarray(f(theta - e))) / (2 * h)
     for j, name in enumerate(METRICS):
         grad, d = jac[j], fd[j]
         scale = np.abs(d) + 1e-3 * np.abs(d).max()  # relative, guarded for near-zero entries
         rel = np.abs(grad - d) / scale
         assert rel.max() < REL, dict(metric=name, grad=grad, fd=d, rel=rel)
-        assert abs(d[12]) > 0  # epsilon really acts on the flight (with offsets the null space moves)
+        assert abs(d[-1]) > 0  # epsilon really acts on the flight (with offsets the null space moves)

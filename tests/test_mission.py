@@ -11,7 +11,7 @@ from cooptele.master import operator as op
 from cooptele.sim import mission as ms
 from cooptele.sim import cohort as ch
 
-from helpers import paper_cfg, paper_setup
+from helpers import CLOSED_FORM, paper_setup
 
 from pathlib import Path
 
@@ -30,8 +30,8 @@ def _rows(trees):
 
 @pytest.fixture(scope="module")
 def world():
-    cfg = paper_cfg()
-    return cfg, paper_setup(1.0)
+    s = paper_setup(1.0, **CLOSED_FORM)
+    return s.cfg, s
 
 
 def test_one_batch_completes_fails_and_switches_feedback_by_its_weights(world):

@@ -8,7 +8,7 @@ from cooptele.model import geometry, shapes
 from cooptele.model.shapes import Shape, cylinder, register
 from cooptele.sim import build, mission
 
-from helpers import fly, offsets_at_max, paper_cfg
+from helpers import CLOSED_FORM, fly, offsets_at_max, paper_cfg
 
 BOUND = 0.30  # m, the paper's bound on the position error
 
@@ -54,7 +54,7 @@ register(CAPSULE)  # the one registry line
 
 
 def test_a_registered_capsule_flies_from_config_alone():
-    cfg = validate(paper_cfg().model_dump(), {"object.shape": "capsule", "object.size": [0.12, 0.2]})
+    cfg = validate(paper_cfg().model_dump(), {"object.shape": "capsule", "object.size": [0.12, 0.2], **CLOSED_FORM})
     assert "capsule" in shapes.SHAPES and cfg.object.characteristic_size == 0.44
     s = build.setup(cfg, duration=2.0)
     assert 'type="capsule"' in build.mjcf.build_mjcf(cfg, geometry.grasp_from_config(cfg, np.zeros((3, 2))))

@@ -51,6 +51,22 @@ def lane(tree, i):
     return jax.tree.map(lambda a: np.asarray(a[i]), tree)
 
 
+def hard_violation(p, x, dims):
+    """The largest violation of a cone ``dims`` does not declare soft."""
+    e = np.delete(clarabel_ref.cone_eigs(p.h - p.G @ x, dims), list(dims.soft))
+    return max(0.0, -e.min())
+
+
+def soft_merit(p, x, dims, rho, rho_s):
+    return clarabel_ref.soft_merit(p, x, dims, rho, rho_s)
+
+
+def soft_elastic_reference(p, dims, rho, rho_s, tol=1e-10):
+    """(x, Clarabel status) of the elastic problem with the soft cones' relaxation as variables."""
+    x, _, st = clarabel_ref.soft_elastic(p, dims, rho, rho_s, tol)
+    return x, st
+
+
 @functools.cache
 def solve64():
     return jax.jit(lambda p: socp.solve_batch(p, DIMS, settings=S64))
@@ -218,6 +234,39 @@ def test_cone_dims_blocks_are_checked():
         socp.ConeDims(n_lin=3, soc=(3,), blocks=(0, 1, 0))
     with pytest.raises(ValueError, match="every block"):
         socp.ConeDims(n_lin=2, blocks=(0, 2))
+    with pytest.raises(ValueError, match="distinct cones 0 .. 3"):
+        socp.ConeDims(n_lin=2, soc=(3, 4), soft=(4,))
+
+
+def test_soft_cones_relax_where_declared():
+    """ConeDims.soft names cones in the program's order; internally the cones are grouped by
+    dimension (and vehicle), and the elastic phase relaxes exactly the declared ones: the
+    allocation's joint cone (9) of every vehicle, and on a small program whose cones are
+    reordered, whichever is declared."""
+    from cooptele.allocation.constraints import TABLE
+
+    d = allocation_dims(3)
+    assert TABLE[0].name == "cone" and TABLE[0].soft and not any(c.soft for c in TABLE[1:])
+    assert d.soft == (15, 17, 19)  # 5 linear rows per vehicle, then (cone, thrust_max) per vehicle
+    assert cones._soft_rows(cones._internal_dims(d)) == (15, 17, 19)  # the heads of those 4-cones
+    # minimise |x|^2 / 2 with x_0 = 2 under |x| <= 1 (3-cone 0), |(x_0, x_1, 0)| <= 3 (4-cone 1)
+    # and |x| <= 5 (3-cone 2); internally the two 3-cones come first, component-major
+    G = -np.array([[0, 0], [1, 0], [0, 1], [0, 0], [1, 0], [0, 1], [0, 0], [0, 0], [1, 0], [0, 1]], float)
+    h = np.array([1.0, 0, 0, 3.0, 0, 0, 0, 5.0, 0, 0])
+    prog = jax.tree.map(jnp.asarray, socp.ConeProgram(P=np.eye(2), q=np.zeros(2), A=np.array([[1.0, 0.0]]),
+                                                      b=np.array([2.0]), G=G, h=h))
+    dims = socp.ConeDims(n_lin=0, soc=(3, 4, 3))
+    assert cones._layout(dims)[0] is not None and cones._internal_dims(dims.replace(soft=(2,))).soft == (1,)
+    for soft in ((0,), (1,), (2,), ()):
+        x, info = socp.solve(prog, dims.replace(soft=soft), settings=S64)
+        assert int(info.status) == socp.Status.INFEASIBLE, soft
+        if soft == (0,):  # the one cone that cannot hold gives way by 1 (|x| = 2); the wrench is met
+            # (to rho_s v / rho = 1e-3: the penalties' ratio)
+            np.testing.assert_allclose(np.asarray(x), [2.0, 0.0], atol=2e-3)
+            np.testing.assert_allclose(float(info.cone_violation), 1.0, atol=2e-3)
+            assert float(info.wrench_residual) < 2e-3
+        else:  # cone 0 kept: x_0 = 2 is met in least squares only
+            assert float(info.wrench_residual) > 0.9 and float(info.cone_violation) < 1e-6, soft
 
 
 def _positions(prog):
@@ -266,10 +315,11 @@ def test_batch_matches_clarabel_f64():
             assert viol[i] <= _VIOL_F64 and wres[i] <= _VIOL_F64, (i, viol[i], wres[i])
         else:
             assert st in ("PrimalInfeasible", "AlmostPrimalInfeasible"), st
-            # infeasible rule: cones kept, A x = b in least squares, status INFEASIBLE
+            # infeasible rule: the cones not declared soft kept; A x = b or a soft cone
+            # missed by more than infeasible_tol (how: test_infeasible_is_the_soft_least_squares)
             assert status[i] == socp.Status.INFEASIBLE, (i, status[i], st)
-            assert viol[i] <= _VIOL_F64, (i, viol[i])
-            assert wres[i] > S64.infeasible_tol
+            assert hard_violation(p, x[i], DIMS) <= _VIOL_F64, (i, hard_violation(p, x[i], DIMS))
+            assert max(wres[i], viol[i]) > S64.infeasible_tol
     # planted problems: the known optimum
     off = N_RANDOM
     np.testing.assert_allclose(x[off : off + N_PLANTED], xstar, atol=1e-4)
@@ -279,19 +329,28 @@ def test_batch_matches_clarabel_f64():
     assert np.all(status[-N_INFEASIBLE:] == socp.Status.INFEASIBLE)
 
 
-def test_infeasible_is_least_squares():
-    """INFEASIBLE lanes minimise J + rho/2 |A x - b|^2 over the cones (checked with Clarabel)."""
+def test_infeasible_is_the_soft_least_squares():
+    """INFEASIBLE lanes minimise J + rho/2 |A x - b|^2 + rho_s/2 |v|^2 over the cones, v the
+    relaxation of the soft ones (the allocation's joint cones), checked with Clarabel on
+    random unreachable wrenches (beyond the grasp) and on wrenches beyond the thrust; the
+    cones give way on some of them (tests/test_allocation_loop.py checks a wrench beyond
+    the cones alone, met)."""
     progs, refs, _ = problems()
     x, info = solve64()(progs)
-    rho = S64.elastic_penalty
-    idx = [i for i, (_, st) in enumerate(refs) if st != "Solved"][:8]
+    rho, rho_s = S64.elastic_penalty, S64.soft_penalty
+    infeasible = [i for i, (_, st) in enumerate(refs) if st != "Solved"]
+    wres = np.asarray(info.wrench_residual)
+    idx = [i for i in infeasible if i < N_RANDOM][:6] + infeasible[-4:]
+    assert np.all(wres[idx] > 1e-2)  # out of reach of the soft cones too: the wrench in least squares
+    assert np.any(np.asarray(info.cone_violation)[idx] > 1e-3)  # the cones gave way where that helped
     for i in idx:
         p = lane(progs, i)
-        pe = socp.ConeProgram(P=p.P + rho * p.A.T @ p.A, q=p.q - rho * p.A.T @ p.b, A=np.zeros((0, 9)), b=np.zeros(0), G=p.G, h=p.h)
-        xr, st = clarabel_solve(pe, DIMS, tol=1e-10)
+        assert int(info.status[i]) == socp.Status.INFEASIBLE
+        xr, st = soft_elastic_reference(p, DIMS, rho, rho_s)
         assert st == "Solved"
-        f = lambda v: 0.5 * v @ pe.P @ v + pe.q @ v  # noqa: E731
+        f = lambda v: soft_merit(p, v, DIMS, rho, rho_s)  # noqa: E731
         assert f(np.asarray(x[i])) <= f(xr) + 1e-8 * abs(f(xr)), (i, f(np.asarray(x[i])), f(xr))
+        assert hard_violation(p, np.asarray(x[i]), DIMS) <= _VIOL_F64
 
 
 @pytest.mark.slow
@@ -635,10 +694,11 @@ def test_float32_elastic_phase_stops_at_its_dual_floor():
     """SolverSettings.elastic_dual_tol (1e-2 in F32): the float32 elastic phase tests its
     dual residual at 1e-2, the floor its Newton solve reaches with the large multipliers of
     the penalty, instead of iterating on (and degrading) once gap and primal residual are
-    met. On those lanes: every elastic solution within 1e-4 (relative merit) of Clarabel's
-    solution of the same elastic problem, INFEASIBLE where Clarabel's least-squares wrench
-    residual is clearly above infeasible_tol, and never more iterations than without it
-    (fewer in all)."""
+    met. On those lanes that reach the elastic phase (the others keep a main-phase force
+    within infeasible_tol of every cone): every elastic solution within 1e-4 (relative merit)
+    of Clarabel's solution of the same elastic problem, INFEASIBLE where Clarabel's
+    least-squares wrench residual is clearly above infeasible_tol, and never more iterations
+    than without it (fewer in all)."""
     keys = jax.random.split(jax.random.PRNGKey(0), 65536)[np.array(_DUAL_FLOOR_LANES)]
     progs = jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32))(keys)
     poly = jax.vmap(lambda p: rp.polyhedral_outer(p, DIMS)[0])(progs)
@@ -649,10 +709,12 @@ def test_float32_elastic_phase_stops_at_its_dual_floor():
     for name, st in (("default", S32), ("without", S32.replace(elastic_dual_tol=None))):
         x, info = jax.jit(lambda pb, st=st: socp.solve_batch(pb, pdims, elim=elim, settings=st.replace(iterations=14),
                                                              chunk=8))(poly)
-        runs[name] = np.asarray(x, np.float64), np.asarray(info.status), np.asarray(info.iterations)
-    x, status, iters = runs["default"]
+        runs[name] = np.asarray(x, np.float64), np.asarray(info.status), np.asarray(info.iterations), np.asarray(info.elastic)
+    x, status, iters, elastic_lanes = runs["default"]
+    np.testing.assert_array_equal(elastic_lanes, runs["without"][3])  # the main phase does not see elastic_dual_tol
+    assert elastic_lanes.sum() >= 10, elastic_lanes.sum()
     rho = S32.elastic_penalty
-    for i in range(len(_DUAL_FLOOR_LANES)):
+    for i in np.flatnonzero(elastic_lanes):
         p = jax.tree.map(lambda a: np.asarray(a[i], np.float64), poly)
         elastic = socp.ConeProgram(P=p.P + rho * p.A.T @ p.A, q=p.q - rho * p.A.T @ p.b, A=np.zeros((0, p.P.shape[0])),
                                    b=np.zeros(0), G=p.G, h=p.h)
@@ -667,6 +729,10 @@ def test_float32_elastic_phase_stops_at_its_dual_floor():
     # the looser test can only stop a lane at or before the strict one (same iterates): never more
     # iterations on any lane, and fewer in all (by how much depends on the CPU's round-off)
     assert np.all(iters <= without) and iters.sum() < without.sum(), (iters, without)
+    for i in np.flatnonzero(~elastic_lanes):  # kept: the main phase's force, A x = b met, every cone to infeasible_tol
+        p = jax.tree.map(lambda a: np.asarray(a[i], np.float64), poly)
+        assert status[i] == socp.Status.MAX_ITER or status[i] == socp.Status.CONVERGED, i
+        assert float(socp.cone_violation(p.h - p.G @ x[i], pdims)) <= S32.infeasible_tol, i
 
 
 @pytest.mark.slow
@@ -758,8 +824,13 @@ def test_flight_problems_match_clarabel():
             p = lane(prog, i)
             if st != "Solved":
                 assert st in ("PrimalInfeasible", "AlmostPrimalInfeasible"), st
-                assert status[i] == socp.Status.INFEASIBLE and s32[i] == socp.Status.INFEASIBLE, (i, status[i], s32[i])
-                assert info.cone_violation[i] <= _VIOL_F64
+                assert status[i] == socp.Status.INFEASIBLE, (i, status[i])
+                assert hard_violation(p, x[i], DIMS) <= _VIOL_F64
+                # float32 may find a force within its tolerance of every constraint only where
+                # the wrench is within that of reach (float64's least miss)
+                miss64 = max(float(info.wrench_residual[i]), float(info.cone_violation[i]))
+                assert s32[i] == socp.Status.INFEASIBLE or (s32[i] == socp.Status.MAX_ITER and miss64 <= 2 * S32.infeasible_tol), \
+                    (i, s32[i], miss64)
                 n_infeasible += 1
                 continue
             n_solved += 1
@@ -832,26 +903,26 @@ def test_gradients_finite_when_active_or_infeasible():
 
 @pytest.mark.slow
 def test_float32_infeasible_is_infeasible_or_at_the_limit():
-    """What INFEASIBLE resolves in float32 (docs/modeling.md): on the benchmark's 8192 SOCPs (as
-    experiments/infeasible_margin.py), every lane the F32 defaults call INFEASIBLE keeps the cones, and
-    Clarabel (float64) finds its program infeasible, or feasible with the re-solve missing the wrench
-    by at most 1e-3 of |f_E| (the float32 re-solve's bias |nu| / rho, which a threshold on the
-    residual cannot tell from a small true miss)."""
+    """What INFEASIBLE resolves in float32 (docs/modeling.md): on the benchmark's 8192 SOCPs, every
+    lane the F32 defaults call INFEASIBLE keeps the cones
+    not declared soft, and Clarabel (float64) finds its program infeasible, or feasible with the
+    re-solve missing the wrench or a soft cone by at most 1e-3 of |f_E|."""
     keys = jax.random.split(jax.random.PRNGKey(0), 8192)
     progs = jax.vmap(lambda k: rp.sample_allocation(k, dtype=jnp.float32))(keys)
     elim = jax.vmap(rp.wrench_elimination)(progs.A, progs.b)
-    _, info = jax.jit(lambda pb: socp.solve_batch(pb, DIMS, elim=elim, settings=S32, chunk=8))(progs)
+    x, info = jax.jit(lambda pb: socp.solve_batch(pb, DIMS, elim=elim, settings=S32, chunk=8))(progs)
     status, wres = np.asarray(info.status), np.asarray(info.wrench_residual)
     idx = np.flatnonzero(status == socp.Status.INFEASIBLE)
-    assert len(idx) >= 300, len(idx)  # 518 here: the benchmark draws about 6 % unreachable wrenches
-    assert np.all(np.asarray(info.cone_violation)[idx] <= _VIOL_F32)
+    assert len(idx) >= 300, len(idx)  # the benchmark draws about 6 % unreachable wrenches
     at_limit = []
     for i in idx:
         p = jax.tree.map(lambda a: np.asarray(a[i], np.float64), progs)
+        assert hard_violation(p, np.asarray(x[i], np.float64), DIMS) <= _VIOL_F32, i
         _, st = clarabel_solve(p, DIMS)
         if st in ("Solved", "AlmostSolved"):
             at_limit.append(i)
-            assert wres[i] <= 1e-3 * np.linalg.norm(p.b), (i, wres[i], np.linalg.norm(p.b))
+            miss = max(wres[i], float(info.cone_violation[i]))  # the wrench, or the soft cones it gave way
+            assert miss <= 1e-3 * np.linalg.norm(p.b), (i, miss, np.linalg.norm(p.b))
         else:
             assert st in ("PrimalInfeasible", "AlmostPrimalInfeasible"), (i, st)
     assert len(at_limit) <= 0.01 * len(idx), at_limit

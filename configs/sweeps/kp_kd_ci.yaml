@@ -1,7 +1,8 @@
 # CI-sized variant of kp_kd.yaml (a 2 x 2 corner of its 3 x 3 grid).
 name: kp_kd_ci
 base: ../paper.yaml
-overrides: {flight.duration: 1.0}
+# The closed form: the CI variant tests the batch engine, not the allocation (tests/helpers.py, CLOSED_FORM).
+overrides: {flight.duration: 1.0, allocation.solver: closed_form}
 samples: 2
 seed: 2
 chunk: 8

@@ -2,6 +2,8 @@
 name: mission_feedback_ci
 base: ../mission.yaml
 mode: mission
+# The closed form: the CI variant tests the batch engine, not the allocation (tests/helpers.py, CLOSED_FORM).
+overrides: {allocation.solver: closed_form}
 time_limit: 0.5
 samples: 2
 seed: 0

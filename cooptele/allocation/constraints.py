@@ -20,6 +20,8 @@ Modelling choices (docs/modeling.md, "Constraints"):
   in sign or miss the normal force).
 - The lower thrust bound |f_i| >= f_min is non-convex; the program keeps its convex
   inner restriction u_i^T f_i >= f_min, u_i the direction of the previous thrust.
+- Out of reach, the joint cone (9) gives way first (``soft``): the wrench is met and the
+  cone is exceeded by the least amount; (10)-(12) are kept (docs/modeling.md).
 """
 
 from __future__ import annotations
@@ -96,6 +98,9 @@ class Constraint:
       margin: (Forces, Limits) -> (n,) chi, <= 0 satisfied.
       program: (Vehicle, Limits) -> (G (rows, 3), h (rows,)) with G f_i + s = h, s in the
         cone (linear: s >= 0; soc: s_0 >= |s_1:|), f_i the vehicle's thrust.
+      soft: given up, by the least amount, when the wrench is out of reach of the whole
+        program (the degradation policy, docs/modeling.md "Allocation (15)-(16)"); the
+        others are kept even then.
     """
 
     name: str
@@ -105,6 +110,7 @@ class Constraint:
     rows: int
     margin: Callable
     program: Callable
+    soft: bool = False
 
 
 def _stack(*rows):
@@ -131,7 +137,7 @@ TABLE: tuple[Constraint, ...] = (
     Constraint("cone", "N", "(9)", "soc4", 1,
                lambda F, L: L.cos_gamma * F.f_norm - F.axial,
                lambda v, L: (-jnp.concatenate([v.a[None] / L.cos_gamma, jnp.eye(3, dtype=v.n.dtype)]),
-                             jnp.zeros(4, v.n.dtype))),
+                             jnp.zeros(4, v.n.dtype)), soft=True),
     Constraint("thrust_max", "N", "(10)", "soc4", 1,
                lambda F, L: F.f_norm - L.f_max,
                lambda v, L: (-jnp.concatenate([_z3(v)[None], jnp.eye(3, dtype=v.n.dtype)]),

@@ -3,9 +3,10 @@
 Maps one control step's AllocationProblem onto a ConeProgram
 (:func:`cooptele.allocation.program.allocation_program`, every constraint of the
 table in :mod:`cooptele.allocation.constraints`) and solves it with
-:mod:`cooptele.solver`, warm-started from f_{k-1}. An infeasible wrench comes back
-with every cone kept and G f = f_E met in least squares, flagged INFEASIBLE; the
-flight goes on.
+:mod:`cooptele.solver`, warm-started from f_{k-1}. A wrench out of reach of (16) comes
+back flagged INFEASIBLE by the degradation policy (docs/modeling.md): the wrench met
+with the joint cones (9) exceeded by the least amount, the thrust bounds (10) and the
+grasp (11)-(12) kept; beyond those, the wrench met in least squares. The flight goes on.
 """
 
 from __future__ import annotations

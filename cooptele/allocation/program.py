@@ -19,13 +19,18 @@ _KINDS = ("linear", "soc4", "soc3")
 
 
 def allocation_dims(n: int = 3) -> ConeDims:
-    """Cone sizes of :func:`allocation_program`; blocks: every row reads one vehicle's force."""
+    """Cone sizes of :func:`allocation_program`; blocks: every row reads one vehicle's force;
+    soft: the cones of the constraints the table marks ``soft`` (every vehicle's)."""
     per = {kind: [c for c in TABLE if c.cone == kind] for kind in _KINDS}
     lin_rows = sum(c.rows for c in per["linear"])
     blocks = tuple(i for i in range(n) for _ in range(lin_rows))
     blocks += tuple(i for i in range(n) for _ in per["soc4"]) + tuple(i for i in range(n) for _ in per["soc3"])
+    # cone order: linear rows, then soc4, then soc3 cones; each kind vehicle-major, table order within
+    order = [c for _ in range(n) for c in per["linear"] for _ in range(c.rows)]
+    order += [c for kind in ("soc4", "soc3") for _ in range(n) for c in per[kind]]
+    soft = tuple(j for j, c in enumerate(order) if c.soft)
     return ConeDims(n_lin=lin_rows * n, soc=(4,) * (len(per["soc4"]) * n) + (3,) * (len(per["soc3"]) * n),
-                    blocks=blocks)
+                    blocks=blocks, soft=soft)
 
 
 def wrench_map(r):

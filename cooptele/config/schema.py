@@ -157,7 +157,7 @@ class GainsConfig(_Strict):
 
 class AllocationConfig(_Strict):
     solver: str = Field(
-        "closed_form", description="a registered allocator (cooptele.allocation.SOLVERS): closed_form: (15) "
+        "ipm", description="a registered allocator (cooptele.allocation.SOLVERS): closed_form: (15) "
         "under (14) only; ipm: the full program (16)"
     )
 

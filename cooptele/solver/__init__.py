@@ -17,16 +17,20 @@ Algorithm (CVXOPT ``coneqp`` / ECOS style):
 - **Nesterov-Todd scaling.** For each cone, W with W z = W^{-1} s = lambda;
   for a second-order cone W = beta (2 v v^T - J), v = (wbar + e) / sqrt(2 (wbar_0 + 1)).
 - **Mehrotra predictor-corrector** with sigma = (mu_aff / mu)^3 and a 0.99
-  fraction-to-the-boundary step. A fixed number of iterations in ``lax.scan``;
-  a lane freezes (``jnp.where``) once converged, so lanes stay in step.
+  fraction-to-the-boundary step (on second-order cones 0.9 + 0.09 min(1, t_max),
+  ``ipm.STEP_FRACTION_BLOCKED``). At most ``iterations`` steps; a lane freezes
+  (``jnp.where``) once converged, and the loop ends when every lane has.
 - **Small dense linear algebra unrolled**: Cholesky and triangular solves are
   Python loops over static indices (no LAPACK call in the batched loop).
-- **Infeasible equalities (elastic phase).** A lane that has not converged
-  after ``iterations`` is re-solved keeping every cone constraint and meeting
-  A x = b in least squares: minimise 0.5 x^T P x + q^T x + rho/2 |A x - b|^2
-  (rho = ``elastic_penalty``), in coordinates x = x_p + N a + R y / sqrt(rho),
-  R = A^+, so the penalty is |y|^2 / 2. Status INFEASIBLE when that solution leaves |A x - b| above
-  ``infeasible_tol``; MAX_ITER otherwise.
+- **The verdict, and out of reach (elastic phase).** A lane that has not converged
+  after ``iterations`` keeps its last iterate when that meets every cone to
+  ``infeasible_tol`` (it meets A x = b exactly): MAX_ITER, feasible but not optimal.
+  Otherwise it is re-solved with A x = b met in least squares and the cones that
+  ``ConeDims.soft`` names relaxed by v: minimise 0.5 x^T P x + q^T x + rho/2 |A x - b|^2
+  + rho_s/2 |v|^2 (``elastic_penalty``, ``soft_penalty``; rho >> rho_s: A x = b first),
+  every other cone kept, in coordinates x = x_p + N a + R y / sqrt(rho), R = A^+, so
+  the penalties are |y|^2 / 2 and |v'|^2 / 2. Status INFEASIBLE when that solution
+  misses A x = b or a cone by more than ``infeasible_tol``; MAX_ITER otherwise.
 - **Straggler buffers.** With many lanes, every lane runs ``compact_after``
   iterations; the unconverged ones are then gathered (argsort, fixed-size
   buffers, a while_loop over as many buffers as they fill) to finish the main

@@ -53,6 +53,7 @@ def _finish(prog, prog_i, dims, elim, sol, settings, batch_major=False):
         wrench_residual=wrench,
         cone_violation=jnp.maximum(-jnp.min(_min_eig(slack, _layout_internal(dims)), axis=0), 0.0),
         z=z,
+        elastic=sol.elastic > 0.5,
     )
     return x, info
 

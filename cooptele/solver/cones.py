@@ -31,13 +31,21 @@ class ConeDims:
     vehicle's force). The elastic phase then works with the nonzero columns only
     (see ``_BlockedG``); entries of G outside a row's block are IGNORED there, so
     declare blocks only when they are zero. Empty: no structure declared.
+
+    soft (optional): indices of the cones (same order as blocks) that the elastic phase
+    may relax: s_0 + v >= |s_1:| for a second-order cone, s + v >= 0 for a linear row,
+    at the cost rho_s/2 |v|^2 (``SolverSettings.soft_penalty``). The main phase keeps
+    them like every other cone; the verdict measures them like every other cone.
     """
 
     n_lin: int = static_field()
     soc: tuple[int, ...] = static_field(default=())
     blocks: tuple[int, ...] = static_field(default=())
+    soft: tuple[int, ...] = static_field(default=())
 
     def __post_init__(self):
+        if self.soft and (len(set(self.soft)) != len(self.soft) or min(self.soft) < 0 or max(self.soft) >= self.degree):
+            raise ValueError(f"ConeDims.soft must name distinct cones 0 .. {self.degree - 1}, got {self.soft}")
         if self.blocks:
             if len(self.blocks) != self.degree:
                 raise ValueError(f"ConeDims.blocks needs one entry per cone ({self.degree}), got {len(self.blocks)}")
@@ -87,10 +95,21 @@ def _layout(dims: ConeDims):
 def _internal_dims(dims: ConeDims) -> ConeDims:
     _, n_lin, groups = _layout(dims)
     lin, socs = _cone_order(dims)
-    blocks = ()
-    if dims.blocks:
-        blocks = tuple(dims.blocks[i] for i in lin) + tuple(dims.blocks[dims.n_lin + i] for _, idx in socs for i in idx)
-    return ConeDims(n_lin=n_lin, soc=tuple(d for d, k in groups for _ in range(k)), blocks=blocks)
+    order = list(lin) + [dims.n_lin + i for _, idx in socs for i in idx]  # internal cone -> original cone
+    blocks = tuple(dims.blocks[c] for c in order) if dims.blocks else ()
+    soft = tuple(sorted(order.index(c) for c in dims.soft))
+    return ConeDims(n_lin=n_lin, soc=tuple(d for d, k in groups for _ in range(k)), blocks=blocks, soft=soft)
+
+
+@functools.lru_cache(maxsize=None)
+def _soft_rows(dims: ConeDims) -> tuple[int, ...]:
+    """Internal dims: the slack row each soft cone relaxes (a linear row, or a cone's head s_0)."""
+    _, n_lin, groups = _layout(dims)
+    heads, o = list(range(n_lin)), n_lin
+    for d, k in groups:  # component-major: the heads of a group are its first k rows
+        heads += range(o, o + k)
+        o += d * k
+    return tuple(heads[c] for c in dims.soft)
 
 
 @functools.lru_cache(maxsize=None)

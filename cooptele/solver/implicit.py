@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cooptele.solver.cones import _apply, _layout_internal
+from cooptele.solver.cones import _apply, _layout_internal, _soft_rows
 from cooptele.solver.ipm import _newton, _run
 from cooptele.solver.lanes import _chol_solve, _cmv, _mtv, _mv
 from cooptele.solver.phases import _coords, _elastic, _elastic_basis, _reduced, _start
@@ -31,17 +31,27 @@ class _Primal:
     elastic: jax.Array
 
 
-def _relaxed_points(prog, elim, sol, lay, degree, settings):
+def _elastic_core(prog, elim, settings, dims):
+    soft = _soft_rows(dims)
+    return _elastic(prog, elim, settings.elastic_penalty, soft=soft, rho_s=settings.soft_penalty), soft
+
+
+def _relaxed_points(prog, elim, sol, dims, settings):
     """Newton steps from the solution to s o z = kappa e, for the main and the elastic problem."""
+    lay, degree = _layout_internal(dims), dims.degree
     a1 = _coords(elim.N, sol.x - elim.x_p)
     a2 = jnp.concatenate([a1, float(np.sqrt(settings.elastic_penalty)) * (_mv(prog.A, sol.x) - prog.b)], axis=0)
+    core2, soft = _elastic_core(prog, elim, settings, dims)
+    if soft:  # v' = sqrt(rho_s) v, v the soft rows' relaxation: s - (h - G x) there
+        v = (sol.s - (prog.h - _mv(prog.G, sol.x)))[np.asarray(soft)]
+        a2 = jnp.concatenate([a2, float(np.sqrt(settings.soft_penalty)) * v], axis=0)
     # Elastic multipliers are ~ rho |A x - b|, so its relaxation is scaled by sqrt(rho)
     # (s = kappa / z must stay well above the rounding of s_0 - |s_1|).
     kappa_el = settings.kappa * float(np.sqrt(settings.elastic_penalty))
     out = []
     for core, a, kap in (
         (_reduced(prog, elim), a1, settings.kappa),
-        (_elastic(prog, elim, settings.elastic_penalty), a2, kappa_el),
+        (core2, a2, kappa_el),
     ):
         it, _ = _run(core, _start(a, sol.s, sol.z), lay, degree, settings, settings.relax_iterations, kap, True)
         out.append(it)
@@ -55,7 +65,7 @@ def _implicit_x(settings, dims, prog, elim, sol):
 
 
 def _implicit_fwd(settings, dims, prog, elim, sol):
-    it1, it2 = _relaxed_points(prog, elim, sol, _layout_internal(dims), dims.degree, settings)
+    it1, it2 = _relaxed_points(prog, elim, sol, dims, settings)
     return sol.x, (prog, elim, sol, it1.a, it1.s, it1.z, it2.a, it2.s, it2.z)
 
 
@@ -71,16 +81,18 @@ def _implicit_bwd(settings, dims, res, xbar):
     grads = []
     for core, (a, s, z), T, elastic in (
         (_reduced(prog, elim), (a1, s1, z1), elim.N, False),
-        (_elastic(prog, elim, rho), (a2, s2, z2), _elastic_basis(elim, rho), True),
+        (_elastic_core(prog, elim, settings, dims)[0], (a2, s2, z2), _elastic_basis(elim, rho), True),
     ):
         scal, _, Gs, fac = _newton(core, s, z, lay)
-        x = elim.x_p + _mv(T, a)
-        w = _chol_solve(fac, _mtv(T, xbar))
-        u1 = _mv(T, w)
+        m = T.shape[1]  # unknowns beyond m: the soft rows' relaxation (no x-space column)
+        x = elim.x_p + _mv(T, a[:m])
+        rhs = _mtv(T, xbar)
+        w = _chol_solve(fac, jnp.pad(rhs, ((0, a.shape[0] - m), (0, 0))))
+        u1 = _mv(T, w[:m])
         u3 = _apply(scal, _cmv(Gs, w), lay, True)  # W^-2 G u1
         if elastic:
             y = rho * (_mv(prog.A, x) - prog.b)
-            u2 = float(np.sqrt(rho)) * w[elim.N.shape[1] :]
+            u2 = float(np.sqrt(rho)) * w[elim.N.shape[1] : m]
         else:
             y = -_mtv(elim.R, _mv(prog.P, x) + prog.q + _mtv(prog.G, z))
             u2 = _mtv(elim.R, xbar - _mv(prog.P, u1) - _mtv(prog.G, u3))

@@ -132,6 +132,24 @@ def _direction(core, scal, Gs, fac, rx, rz, c, lay, refine=False):
     return da, ds_t, dz_t
 
 
+# On second-order cones the fraction of the longest step that is taken falls from
+# step_fraction (for a step that could go the whole way) to STEP_FRACTION_BLOCKED (for one
+# blocked at its start), gamma = 0.9 + 0.09 min(1, t_max) as in SDPT3. A fixed 0.99 let
+# float32 iterates near the capacity boundary put a multiplier on a cone's rounding limit
+# (lambda_min(z) ~ eps |z|), from which no step is accepted. QPs keep the fixed fraction
+# (their iterations also run in the fused kernel).
+STEP_FRACTION_BLOCKED = 0.9
+
+
+def _step_length(tmax, settings, lay, main):
+    """alpha = min(1, gamma t_max) (see STEP_FRACTION_BLOCKED); main: a step of the method
+    (not a Newton step to the relaxed point of the gradient)."""
+    if main and lay[2]:
+        lo = min(STEP_FRACTION_BLOCKED, settings.step_fraction)
+        return jnp.minimum(1.0, (lo + (settings.step_fraction - lo) * jnp.minimum(1.0, tmax)) * tmax)
+    return jnp.minimum(1.0, settings.step_fraction * tmax)
+
+
 def _ipm_step(core, it, lay, degree, settings, kappa=None, refine=False):
     """One Mehrotra predictor-corrector step; with kappa, one Newton step to s o z = kappa e."""
     rx, rz, _, _ = _residuals(core, it)
@@ -151,7 +169,7 @@ def _ipm_step(core, it, lay, degree, settings, kappa=None, refine=False):
     c = _ldiv(lam, rc, lay)
     da, ds_t, dz_t = _direction(core, scal, Gs, fac, rx, rz, c, lay, refine)
     tmax = jnp.minimum(_max_step(lam, ds_t, lay), _max_step(lam, dz_t, lay))
-    alpha = jnp.minimum(1.0, settings.step_fraction * tmax)
+    alpha = _step_length(tmax, settings, lay, kappa is None)
     return _Iterate(
         a=it.a + alpha * da,
         s=it.s + alpha * _apply(scal, ds_t, lay, False),

@@ -19,6 +19,7 @@ from cooptele.solver.cones import (
     _layout_internal,
     _min_eig,
     _shift_identity,
+    _soft_rows,
 )
 from cooptele.solver.elimination import Elimination, _eliminate
 from cooptele.solver.ipm import _amax, _Core, _Iterate, _run
@@ -132,15 +133,18 @@ def _elastic_basis(elim: Elimination, rho):
     return jnp.concatenate([elim.N, elim.R / float(np.sqrt(rho))], axis=1)
 
 
-def _elastic(prog: ConeProgram, elim: Elimination, rho, dims: ConeDims | None = None) -> _Core:
-    """The reduced elastic problem: rho/2 |A x - b|^2 = 0.5 |y'|^2.
+def _elastic(prog: ConeProgram, elim: Elimination, rho, dims: ConeDims | None = None, soft=(), rho_s=1.0) -> _Core:
+    """The reduced elastic problem: rho/2 |A x - b|^2 = 0.5 |y'|^2, and with soft rows
+    (internal slack rows, :func:`cones._soft_rows`) rho_s/2 |v|^2 = 0.5 |v'|^2 for their
+    relaxation v: unknowns (a, y', v'), row r_j's slack s_r = h_r - G_r x + v_j.
 
-    dims (internal) with blocks: G is kept as a :class:`_BlockedG` (x-space nonzeros
-    and the basis T) instead of the dense (n, M) G T; same problem, less row work."""
+    dims (internal) with blocks and no soft rows: G is kept as a :class:`_BlockedG`
+    (x-space nonzeros and the basis T) instead of the dense (n, M) G T; same problem,
+    less row work."""
     T = _elastic_basis(elim, rho)
-    nz, p = elim.N.shape[1], elim.R.shape[1]
-    pen = np.diag(np.concatenate([np.zeros(nz), np.ones(p)]))[:, :, None]
-    if dims is not None and dims.blocks:
+    nz, p, k = elim.N.shape[1], elim.R.shape[1], len(soft)
+    pen = np.diag(np.concatenate([np.zeros(nz), np.ones(p + k)]))[:, :, None]
+    if dims is not None and dims.blocks and not soft:
         runs, nb = _block_runs(dims)
         n = prog.G.shape[1]
         if n % nb:
@@ -150,13 +154,26 @@ def _elastic(prog: ConeProgram, elim: Elimination, rho, dims: ConeDims | None = 
         G = _BlockedG(Gx=_t(Gx), T=T, runs=runs, nb=nb)
     else:
         G = _t(_mm(prog.G, T))
+    P, q = _mm(_t(T), _mm(prog.P, T)), _mtv(T, _mv(prog.P, elim.x_p) + prog.q)
+    if k:
+        L, dt = prog.q.shape[-1], prog.q.dtype
+        E = np.zeros((k, prog.G.shape[0]))
+        E[np.arange(k), list(soft)] = -1.0 / np.sqrt(rho_s)
+        G = jnp.concatenate([G, jnp.broadcast_to(jnp.asarray(E[:, :, None], dt), (k, E.shape[1], L))], axis=0)
+        P = jnp.pad(P, ((0, k), (0, k), (0, 0)))
+        q = jnp.pad(q, ((0, k), (0, 0)))
     return _Core(
         c0=_objective(prog, elim.x_p),
-        P=_mm(_t(T), _mm(prog.P, T)) + jnp.asarray(pen, prog.q.dtype),
-        q=_mtv(T, _mv(prog.P, elim.x_p) + prog.q),
+        P=P + jnp.asarray(pen, prog.q.dtype),
+        q=q,
         G=G,
         h=prog.h - _mv(prog.G, elim.x_p),
     )
+
+
+def _violation(slack, lay):
+    """Per lane: the largest cone violation max(0, -lambda_min) of slack rows (M, L)."""
+    return jnp.maximum(-jnp.min(_min_eig(slack, lay), axis=0), 0.0)
 
 
 @pytree_dataclass
@@ -172,6 +189,13 @@ class _Solution:
     primal_res: jax.Array
     dual_res: jax.Array
     gap: jax.Array
+    violation: jax.Array  # the largest cone violation of h - G x (x meets A x = b exactly in the main phase)
+
+
+def _kept(sol, settings):
+    """Lanes the elastic phase leaves alone: converged, or unconverged with a main-phase
+    point that meets every cone to infeasible_tol (feasible, not optimal: MAX_ITER)."""
+    return (sol.status == Status.CONVERGED) | ((sol.elastic < 0.5) & (sol.violation <= settings.infeasible_tol))
 
 
 def _map_chunks(fn, tree, chunk, lanes_first=False):
@@ -217,7 +241,8 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None)
             it = _warm_start(core, jnp.zeros_like(core.q), lay, settings.warm_margin)
         else:
             it = _warm_start(core, _coords(e.N, x - e.x_p), lay, settings.warm_margin)
-        it, (rx, rz, gap) = _run(core, it, lay, degree, head_settings, k0, refine=settings.refine)
+        # without buffers nothing follows: the loop ends once every lane is done
+        it, (rx, rz, gap) = _run(core, it, lay, degree, head_settings, k0, refine=settings.refine, early_exit=not cap)
         return core, e, (it, _amax(rz), _amax(rx), gap)
 
     if chunk:
@@ -243,6 +268,7 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None)
         primal_res=primal_res,
         dual_res=dual_res,
         gap=gap,
+        violation=_violation(core.h - _cmv(core.G, it.a), lay),
     )
     return sol, elim
 
@@ -259,27 +285,32 @@ def elastic_run_settings(settings):
 
 
 def _phase2(prog, elim, sol1, dims, settings, active=None):
-    """Elastic re-solve of lanes the main phase left unconverged (converged lanes kept).
+    """Elastic re-solve of the lanes :func:`_kept` does not keep (the others kept).
 
-    dims: internal ConeDims; with blocks and linear cones only, the blocked elastic core
-    (with second-order cones the rows of a vehicle form many short runs, and on the
-    CPU the dense core measured faster). active: lanes
-    to solve (the others start done); with it the loop exits early."""
+    Minimises J + rho/2 |A x - b|^2 + rho_s/2 |v|^2 over the cones, the soft ones
+    (``dims.soft``) relaxed by v. dims: internal ConeDims; with blocks, linear cones only
+    and no soft cones, the blocked elastic core (with second-order cones the rows of a
+    vehicle form many short runs, and on the CPU the dense core measured faster).
+    active: lanes to solve (the others start done); with it the loop exits early."""
     lay, degree = _layout_internal(dims), dims.degree
     run_st = elastic_run_settings(settings)
-    core = _elastic(prog, elim, settings.elastic_penalty, None if lay[2] else dims)
+    soft = _soft_rows(dims)
+    core = _elastic(prog, elim, settings.elastic_penalty, None if lay[2] else dims, soft, settings.soft_penalty)
     it = _cold_start(core, lay)
     if active is not None:
-        it = it.replace(done=~active | (sol1.status == Status.CONVERGED))
+        it = it.replace(done=~active | _kept(sol1, settings))
     it, (rx, rz, gap) = _run(core, it, lay, degree, run_st, settings.elastic_iterations, refine=True,
                              early_exit=active is not None)
-    x = elim.x_p + _mv(_elastic_basis(elim, settings.elastic_penalty), it.a)
+    m = elim.N.shape[1] + elim.R.shape[1]
+    x = elim.x_p + _mv(_elastic_basis(elim, settings.elastic_penalty), it.a[:m])
     res = jnp.sqrt(jnp.sum((_mv(prog.A, x) - prog.b) ** 2, axis=0))
-    # INFEASIBLE needs the cones met (primal residual within 1e3 tol, relative);
-    # optimality of the least-squares point may lag on degenerate lanes (dual_res
-    # says by how much). cone_violation in SolverInfo reports the exact violation.
+    viol = _violation(prog.h - _mv(prog.G, x), lay)
+    # INFEASIBLE needs the re-solve's own cones met (primal residual within 1e3 tol,
+    # relative; optimality may lag on degenerate lanes, dual_res says by how much) and
+    # its x to miss A x = b or a (soft) cone by more than infeasible_tol.
     primal_ok = _amax(rz) <= 1e3 * settings.tol * (1.0 + _amax(core.h))
-    status = jnp.where(primal_ok & (res > settings.infeasible_tol), Status.INFEASIBLE, Status.MAX_ITER)
+    missed = (res > settings.infeasible_tol) | (viol > settings.infeasible_tol)
+    status = jnp.where(primal_ok & missed, Status.INFEASIBLE, Status.MAX_ITER)
     sol2 = _Solution(
         x=x,
         s=it.s,
@@ -290,8 +321,9 @@ def _phase2(prog, elim, sol1, dims, settings, active=None):
         primal_res=_amax(rz),
         dual_res=_amax(rx),
         gap=gap,
+        violation=viol,
     )
-    keep = sol1.status == Status.CONVERGED
+    keep = _kept(sol1, settings)
     return jax.tree.map(lambda a, b: jnp.where(keep, a, b), sol1, sol2)
 
 
@@ -334,15 +366,15 @@ def _forward_elim(prog, elim, x0, dims, settings, chunk=None, buffer=None, orig_
             p = _prepare(jax.tree.map(lambda a: jnp.moveaxis(a, 0, -1), p), orig_dims, e)[0]
             return _phase2(p, e, s1, dims, settings, active)
 
-        return _on_lanes(elastic_bm, elim, sol, sol.status != Status.CONVERGED, ecap, const_lanes_first=prog), elim
+        return _on_lanes(elastic_bm, elim, sol, ~_kept(sol, settings), ecap, const_lanes_first=prog), elim
     if cap:
 
         def elastic(pe, s1, active):
             return _phase2(pe[0], pe[1], s1, dims, settings, active)
 
-        return _on_lanes(elastic, (prog, elim), sol, sol.status != Status.CONVERGED, ecap), elim
+        return _on_lanes(elastic, (prog, elim), sol, ~_kept(sol, settings), ecap), elim
     sol = lax.cond(
-        jnp.all(sol.status == Status.CONVERGED),
+        jnp.all(_kept(sol, settings)),
         lambda s: s,
         lambda s: _phase2(prog, elim, s, dims, settings),
         sol,

@@ -14,8 +14,8 @@ class Status(enum.IntEnum):
     """Per-lane outcome (same values as ``cooptele.allocation.problem.Status``)."""
 
     CONVERGED = 0
-    MAX_ITER = 1  # no phase met tol (or elastic phase found |A x - b| small)
-    INFEASIBLE = 2  # A x = b met in least squares only; cones kept
+    MAX_ITER = 1  # not optimal to tol, but A x = b and every cone met to infeasible_tol
+    INFEASIBLE = 2  # the re-solve's x misses A x = b or a soft cone by more than infeasible_tol
 
 
 @pytree_dataclass
@@ -86,12 +86,20 @@ class SolverSettings:
     defaults per precision; measurements behind them are in docs/performance.md.
 
     Attributes:
-      iterations: interior-point iterations of the main phase (fixed, lax.scan).
+      iterations: interior-point iterations of the main phase at most (a lane stops once
+        converged; without straggler buffers the loop ends when every lane has).
       tol: relative tolerance on dual residual, primal residual and gap (see ``_converged``).
-      elastic: run the elastic phase on lanes the main phase left unconverged.
+      elastic: run the elastic phase (the re-solve) on lanes the main phase left
+        unconverged and whose last iterate misses a cone by more than infeasible_tol.
       elastic_iterations: iterations of that phase.
       elastic_penalty: rho of rho/2 |A x - b|^2.
-      infeasible_tol: |A x - b|_2 above which an elastic solution is INFEASIBLE.
+      soft_penalty: rho_s of rho_s/2 |v|^2, v the relaxation of the cones declared soft
+        (``ConeDims.soft``) in the elastic phase; rho_s << rho puts A x = b first.
+      infeasible_tol: the tolerance of the verdict. An unconverged main-phase iterate
+        (which meets A x = b exactly) whose largest cone violation is within it is kept
+        (MAX_ITER); an elastic solution that misses A x = b (|A x - b|_2) or a cone by
+        more than it is INFEASIBLE. ``F32``: 3e-2, float32's primal accuracy at the
+        allocation's scale (docs/modeling.md, "The verdict").
       kappa: complementarity relaxation s o z = kappa e of the gradient (smaller: closer
         to the exact, piecewise-smooth sensitivity; larger: smoother).
       relax_iterations: Newton steps from the solution to the relaxed point.
@@ -131,11 +139,12 @@ class SolverSettings:
         until it is done. Programs with second-order cones always take the XLA path.
     """
 
-    iterations: int = static_field(default=20)
+    iterations: int = static_field(default=40)
     tol: float = static_field(default=1e-8)
     elastic: bool = static_field(default=True)
     elastic_iterations: int = static_field(default=40)
     elastic_penalty: float = static_field(default=1e6)
+    soft_penalty: float = static_field(default=1e3)
     infeasible_tol: float = static_field(default=1e-3)
     kappa: float = static_field(default=1e-6)
     relax_iterations: int = static_field(default=10)
@@ -158,8 +167,8 @@ class SolverSettings:
 
 
 F64 = SolverSettings()
-F32 = SolverSettings(iterations=20, tol=1e-4, elastic_penalty=1e4, infeasible_tol=1e-2, kappa=1e-4, elastic_certificate_tol=1e-4,
-                     elastic_dual_tol=1e-2)
+F32 = SolverSettings(iterations=30, tol=1e-4, elastic_penalty=1e4, soft_penalty=1e2, infeasible_tol=3e-2, kappa=1e-4,
+                     elastic_certificate_tol=1e-4, elastic_dual_tol=1e-2)
 
 
 @pytree_dataclass
@@ -175,6 +184,7 @@ class SolverInfo:
       wrench_residual: |A x - b|_2.
       cone_violation: max(0, -min eigenvalue of h - G x) over the cones.
       z: (m,) cone multipliers (slack order of ConeDims).
+      elastic: bool, x is the elastic phase's (re-solved), not the main phase's.
     """
 
     status: jax.Array
@@ -185,3 +195,4 @@ class SolverInfo:
     wrench_residual: jax.Array
     cone_violation: jax.Array
     z: jax.Array
+    elastic: jax.Array

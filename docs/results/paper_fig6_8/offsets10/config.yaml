@@ -68,7 +68,7 @@ gains:
   - 0.2
   - 0.12
 allocation:
-  solver: closed_form
+  solver: ipm
 rates:
   physics_dt: 0.001
   control_every: 10
