@@ -7,7 +7,11 @@ OUT     ?= runs/demo
 WORKERS ?= 2
 PYTEST  := $(PY) -m pytest -n $(WORKERS) -q --durations=15
 
-.PHONY: demo test test-slow test-all venv clean
+# What rendering (EGL, Mesa's software GL) and the report's browser test (Chromium) need
+# from the system, as Debian packages.
+SYSTEM_PACKAGES ?= libegl1 libgl1-mesa-dri libegl-mesa0 chromium
+
+.PHONY: demo test test-slow test-all venv system-deps clean
 
 $(VENV)/.installed: pyproject.toml
 	@test -x $(PY) || $$(scripts/find-python.sh) -m venv $(VENV)
@@ -27,6 +31,10 @@ test-slow: $(VENV)/.installed  ## the long checks: Pallas interpreter, multi-pro
 	$(PYTEST) -m slow tests
 
 test-all: test test-slow  ## both tiers, as CI runs them
+
+system-deps:  ## as root, Debian: the system libraries of cooptele render and the browser test
+	apt-get update -qq
+	DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $(SYSTEM_PACKAGES) > /dev/null
 
 clean:
 	rm -rf $(VENV) runs .cache

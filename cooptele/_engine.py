@@ -10,7 +10,9 @@ still shows.
 from __future__ import annotations
 
 import contextlib
+import ctypes.util
 import io
+import os
 import sys
 
 _EXPECTED = ("Failed to import warp: No module named 'warp'",
@@ -30,6 +32,16 @@ def import_mjx():
     return mjx
 
 
+def headless_gl() -> None:
+    """Offscreen rendering (``cooptele render``) without a display: MuJoCo picks its OpenGL
+    back end from ``MUJOCO_GL`` when it is first imported, so EGL is chosen here, before
+    that, where libEGL is installed and nobody chose otherwise."""
+    if (sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY")
+            and not os.environ.get("WAYLAND_DISPLAY") and ctypes.util.find_library("EGL") is not None):
+        os.environ["MUJOCO_GL"] = "egl"
+
+
+headless_gl()
 mjx = import_mjx()
 
 

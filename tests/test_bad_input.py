@@ -101,8 +101,25 @@ CASES = {
     "sweep given to study": (lambda t, o: ["study", str(ROOT / "configs/sweeps/offsets_ci.yaml"), "--out", o],
                              "this is a sweep file"),
     "unknown command": (lambda t, o: ["flyy", PAPER_PATH], "No such command 'flyy'"),
+    "report on a folder without a run": (lambda t, o: ["report", str(t)], "holds no finished run"),
+    "report on no folder": (lambda t, o: ["report", o], "no such folder"),
+    "report with an unknown notebook": (lambda t, o: ["report", _fly_dir(t), "--notebook", "nope"],
+                                        "--notebook nope: no such notebook"),
+    "report out not html": (lambda t, o: ["report", _fly_dir(t), "--out", o], "must be an .html file"),
+    "render odd width": (lambda t, o: ["render", str(t), "--width", "321"], "must be even"),
+    "render bad suffix": (lambda t, o: ["render", str(t), "--out", o + ".avi"], "must be .mp4 or .gif"),
+    "render on a folder without a run": (lambda t, o: ["render", str(t), "--out", str(t / "v.mp4")],
+                                         "holds no finished run"),
 }
 PAPER_PATH = str(ROOT / "configs" / "paper.yaml")
+
+
+def _fly_dir(tmp):
+    """A folder that looks like a fly run (its trajectory is never read before the refusal)."""
+    d = tmp / "flight"
+    d.mkdir()
+    (d / "trajectory.npz").write_bytes(b"")
+    return str(d)
 
 
 def test_the_table_is_large():

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.table import Table
 
 from cooptele.cli.common import err, load, prepare_out, progress
 
@@ -87,17 +86,16 @@ def fly(
     arrays = {k: np.asarray(v) for k, v in log.__dict__.items()}
     written = write_flight(out, arrays, cfg, met, figures)
 
-    table = Table(title=f"{cfg.name}: {s.steps * s.t_control:.1f} s flown in {wall:.1f} s wall")
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    for key in ("outcome", "max_position_error_m", "tracking_performance_m", "max_attitude_error_deg",
-                "saturation_count", "max_rotor_thrust_N", "max_infeasible_run_s"):
-        table.add_row(key, f"{met[key]:.4g}" if isinstance(met[key], float) else str(met[key]))
-    for name, v in met["violation_fraction"].items():
-        table.add_row(f"violated {name}", f"{v['value']:.3%}")
-    err.print(table)
+    from cooptele.reports.tables import metric_table, report_hint
+
+    items = [(key, met[key]) for key in ("outcome", "max_position_error_m", "tracking_performance_m",
+                                         "max_attitude_error_deg", "saturation_count", "max_rotor_thrust_N",
+                                         "max_infeasible_run_s")]
+    items += [(f"violated {name}", f"{v['value']:.3%}") for name, v in met["violation_fraction"].items()]
+    err.print(metric_table(f"{cfg.name}: {s.steps * s.t_control:.1f} s flown in {wall:.1f} s wall", items), crop=False)
     for p in written:
         err.print(f"wrote {p}", highlight=False)
+    err.print(report_hint(out), highlight=False)
     if met["outcome"] != "COMPLETED":  # say why the exit code is 1
         why = (f"diverged at t = {met['diverged_time_s']:.2f} s (position error beyond "
                f"flight.divergence_error = {cfg.flight.divergence_error:g} m)" if met["diverged"] else

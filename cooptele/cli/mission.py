@@ -12,7 +12,6 @@ from typing import Annotated, Optional
 
 import numpy as np
 import typer
-from rich.table import Table
 
 from cooptele.cli.common import err, fail, load, prepare_out, progress
 from cooptele.errors import ConfigError
@@ -99,17 +98,15 @@ def mission(
     if figures:
         written += mf.write_mission(arrays, cfg, out, met, feedback)
 
-    table = Table(title=f"mission {cfg.name}, feedback {'on' if feedback else 'off'}: {wall:.1f} s wall")
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    for k in ("outcome", "t_f_s", "collision_time_s", "collision_part", "collision_obstacle", "min_clearance_m",
-              "mean_hand_force_N", "mean_feedback_force_N"):  # fmt: skip
-        v = met[k]
-        table.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
-    for k in ("tracking_performance_m", "max_position_error_m", "max_rotor_thrust_N"):
-        table.add_row(k, f"{met['flight'][k]:.4g}")
-    err.print(table)
+    from cooptele.reports.tables import metric_table, report_hint
+
+    items = [(k, met[k]) for k in ("outcome", "t_f_s", "collision_time_s", "collision_part", "collision_obstacle",
+                                   "min_clearance_m", "mean_hand_force_N", "mean_feedback_force_N")]
+    items += [(k, met["flight"][k]) for k in ("tracking_performance_m", "max_position_error_m", "max_rotor_thrust_N")]
+    title = f"mission {cfg.name}, feedback {'on' if feedback else 'off'}: {wall:.1f} s wall"
+    err.print(metric_table(title, items), crop=False)
     for p in written:
         err.print(f"wrote {p}", highlight=False)
+    err.print(report_hint(out), highlight=False)
 
 

@@ -19,7 +19,6 @@ from typing import Annotated, Optional
 
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-from rich.table import Table
 
 from cooptele.cli.common import err, fail, load, prepare_out
 from cooptele.cli.sweep import SweepProgress
@@ -80,26 +79,8 @@ def study(
     atomic_write_text(out / "subjects.csv", buf.getvalue())
     mf.study_figure(rows, out / "study.png")
 
-    table = Table(title=f"{subjects} subjects x (feedback on, off) in {wall:.0f} s wall")
-    table.add_column("")
-    for col in ("paper on", "ours on", "paper off", "ours off"):
-        table.add_column(col, justify="right")
+    from cooptele.reports.tables import report_hint, study_table
 
-    def rate(a):
-        lo, hi = a["failure_ci95"]
-        return f"{100 * a['failure_rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
-
-    def st(a, k, nd):
-        x = a[k]
-        if x["n"] == 0:
-            return "–"
-        return f"{x['mean']:.{nd}f} ({x['std'] or 0:.{nd}f})"
-
-    on, off = summary["on"], summary["off"]
-    table.add_row("failure (collision)", "10 %", rate(on), "20 %", rate(off))
-    table.add_row("t_f s", "26.88 (5.21)", st(on, "t_f_s", 2), "27.82 (3.92)", st(off, "t_f_s", 2))
-    table.add_row("tracking m", "0.134 (0.038)", st(on, "tracking_performance_m", 3), "0.172 (0.038)",
-                  st(off, "tracking_performance_m", 3))  # fmt: skip
-    table.add_row("completed", "9/10", f"{on['completed']}/{on['subjects']}", "8/10", f"{off['completed']}/{off['subjects']}")
-    err.print(table)
+    err.print(study_table(summary, f"{subjects} subjects x (feedback on, off) in {wall:.0f} s wall"), crop=False)
     err.print(f"wrote {out}/table.md, table.json, subjects.csv, study.png, results.parquet, summary.csv", highlight=False)
+    err.print(report_hint(out), highlight=False)

@@ -8,7 +8,6 @@ from typing import Annotated, Optional
 
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-from rich.table import Table
 
 from cooptele.cli.common import err, fail, prepare_out
 
@@ -84,20 +83,14 @@ def sweep(
         return
     import pandas as pd
 
+    from cooptele.reports.tables import report_hint, sweep_tables
+
     summ = pd.read_csv(out / "summary.csv")
-    table = Table(title=f"{sw.spec.name}: {sw.total} samples in {time.perf_counter() - t0:.1f} s")
-    show = ["point"] + [c for c in summ.columns if c.startswith("grid.")] + [
-        "failure_rate", "max_position_error_m.mean", "max_position_error_m.q95", "tracking_performance_m.mean",
-        "max_attitude_error_deg.mean",  # mode: reference
-        "completed_rate", "collided_rate", "t_f_s.mean", "flight.tracking_performance_m.mean"]  # mode: mission
-    show = [c for c in show if c in summ.columns]
-    for c in show:
-        table.add_column(c, justify="right")
-    for _, row in summ.iterrows():
-        table.add_row(*[f"{row[c]:.4g}" if isinstance(row[c], float) else str(row[c]) for c in show])
-    err.print(table)
+    err.print(sweep_tables(summ, f"{sw.spec.name}: {sw.total} samples in {time.perf_counter() - t0:.1f} s",
+                           sw.spec.mode), crop=False)
     extra = ", timeseries.parquet" if sw.spec.timeseries is not None else ""
     err.print(f"wrote {out}/results.parquet{extra}, summary.csv, summary.json, versions.json, memory.json",
-                    highlight=False)
+              highlight=False)
+    err.print(report_hint(out), highlight=False)
 
 
