@@ -4,6 +4,7 @@
 #   bash experiments/gpu.sh allocation    # allocation solvers, float32/float64, batches up to 65536, with qpax
 #   bash experiments/gpu.sh closed-loop   # the scripted closed loop, batches 1 to 65536, with MuJoCo C + NumPy
 #   bash experiments/gpu.sh mission       # the 30 s teleoperated mission at 10,000 samples, with MuJoCo C + NumPy
+#   bash experiments/gpu.sh tune          # one tuning step (gradient through the closed loop), batch 1024, 10 s window
 #
 # Several targets in one call: bash experiments/gpu.sh allocation mission
 #
@@ -14,7 +15,7 @@ if [ "$#" -gt 1 ]; then
   for t in "$@"; do bash "$0" "$t"; done
   exit 0
 fi
-target=${1:?usage: gpu.sh allocation|closed-loop|mission}
+target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 { [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \
@@ -35,5 +36,8 @@ case "$target" in
   mission)
     run 420 python3 -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml --precision float32 \
         --batches 10000 --duration 30 --repeats 1 --baseline-samples 32 --out "$OUT/bench_closed_loop_gpu_mission.json" ;;
-  *) echo "unknown target $target (allocation, closed-loop, mission)"; exit 2 ;;
+  tune)
+    run 540 python3 -m experiments.bench_tune --tune configs/tune/paper_offsets.yaml --batches 256 1024 --window 10 \
+        --out "$OUT/bench_tune_gpu.json" ;;
+  *) echo "unknown target $target (allocation, closed-loop, mission, tune)"; exit 2 ;;
 esac

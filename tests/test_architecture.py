@@ -8,7 +8,7 @@ PKG = ROOT / "cooptele"
 # The layers from the top down: a module may import its own layer's modules and lower ones.
 LAYERS = [
     {"cli"},
-    {"batch", "reports", "testing"},
+    {"batch", "reports", "testing", "tune"},
     {"config"},
     {"sim"},
     {"control"},

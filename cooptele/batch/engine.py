@@ -46,6 +46,21 @@ def plant_key(seed: int, j):
     return jax.random.key_data(jax.random.fold_in(key, _PLANT_STREAM))
 
 
+def draw_offsets(seed: int, j, axis: int, n: int, radius):
+    """Contact offsets (n, 2) of draw ``j`` of a sweep with ``seed`` whose random axis number
+    ``axis`` (in sorted key order) is ``contacts.offsets``, uniform in a disc of ``radius`` m."""
+    return sample_offsets(jax.random.fold_in(jax.random.fold_in(jax.random.key(seed), j), axis), n, radius)
+
+
+def operator_draw(seed: int, j, pop, dtype):
+    """(subject, raw noise key) of the surrogate operator of draw ``j`` of a mission sweep with
+    ``seed``, from the population ``pop`` (every grid point's draw j shares them)."""
+    k_op = jax.random.fold_in(jax.random.fold_in(jax.random.key(seed), j), _OPERATOR_STREAM)
+    subject = op.sample_subject(pop, jax.random.key_data(jax.random.fold_in(k_op, 0)))
+    subject = jax.tree.map(lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, subject)
+    return subject, jax.random.key_data(jax.random.fold_in(k_op, 1))
+
+
 def _stack(trees):
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
@@ -114,7 +129,7 @@ class Engine:
         for a, (path, dist) in enumerate(sorted(self.sweep.spec.random.items())):
             k = jax.random.fold_in(key, a)
             if path == "contacts.offsets":
-                offsets = sample_offsets(k, self.n, self.offset_radius[point])
+                offsets = draw_offsets(self.sweep.spec.seed, j, a, self.n, self.offset_radius[point])
                 continue
             group, leaf = RANDOM_GAIN_PATHS[path]
             x = self._draw(k, dist, ())
@@ -125,14 +140,16 @@ class Engine:
             drawn[path] = x
         return params, loop.Sample(offsets=offsets, key=plant_key(self.sweep.spec.seed, j)), drawn
 
-    def _one_mission(self, model, params, sample, drawn, point, j):
-        """The teleoperated mission: subject and operator noise from (seed, j) alone."""
+    def _operator(self, point, j):
+        """Mission mode: the point's mission, and the subject and operator noise of draw j."""
         mp = jax.tree.map(lambda x: x[point], self.mission)
         pop = jax.tree.map(lambda x: x[point], self.population)
-        k_op = jax.random.fold_in(jax.random.fold_in(jax.random.key(self.sweep.spec.seed), j), _OPERATOR_STREAM)
-        subject = op.sample_subject(pop, jax.random.key_data(jax.random.fold_in(k_op, 0)))
-        subject = jax.tree.map(lambda x: x.astype(self.dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, subject)
-        noise = jax.random.key_data(jax.random.fold_in(k_op, 1))
+        subject, noise = operator_draw(self.sweep.spec.seed, j, pop, self.dtype)
+        return mp, subject, noise
+
+    def _one_mission(self, model, params, sample, drawn, point, j):
+        """The teleoperated mission: subject and operator noise from (seed, j) alone."""
+        mp, subject, noise = self._operator(point, j)
         metrics, _ = ms.fly_mission(model, params, mp, sample, subject, noise, record=False)
         drawn = {**drawn, "operator.route": subject.route, "operator.delay_s": subject.delay,
                  "operator.cruise_speed_mps": subject.cruise_speed, "operator.k_arm_N_per_m": subject.k_arm}
@@ -151,6 +168,17 @@ class Engine:
             metrics, series = loop.fly_downsampled(model, params, sample, self.ref_p[point], self.ref_v[point],
                                                    ts.every, tuple(ts.fields))
         return metrics, sample.offsets, drawn, series
+
+    def replay(self, point: int, j: int):
+        """Re-fly draw ``j`` of grid point ``point`` as the sweep flew it (the same inputs,
+        from (seed, j) alone), recorded: (metrics, log). The log is a StepLog (mode
+        reference) or a MissionLog (mode mission)."""
+        model = jax.tree.map(lambda s, a: s if a is None else s[point], self.model_shared, self.model_axes)
+        params, sample, _ = self._inputs(point, j)
+        if self.sweep.spec.mode != "mission":
+            return jax.jit(loop.fly)(model, params, sample, self.ref_p[point], self.ref_v[point])
+        mp, subject, noise = self._operator(point, j)
+        return jax.jit(ms.fly_mission)(model, params, mp, sample, subject, noise)
 
     def _lanes(self, point, j):
         """One compiled vmap of exactly ``lanes`` samples."""

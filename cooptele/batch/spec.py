@@ -42,6 +42,7 @@ from cooptele.config.load import (
     ConfigError,
     _format,
     _set_dotted,
+    read_base,
     read_scenario,
     validate,
 )
@@ -288,14 +289,7 @@ def load_sweep(path: str | Path, chunk: int | None = None, lanes: int | None = N
         spec = SweepSpec.model_validate(raw)
     except ValidationError as err:
         raise ConfigError(_format(err)) from None
-    base_path = (path.parent / spec.base).resolve()
-    if not base_path.is_file():
-        raise ConfigError(f"base: no such scenario file {spec.base!r} (relative to {path.parent})")
-    try:
-        base_raw = read_scenario(base_path)
-        validate(base_raw)  # the base itself must be valid
-    except ConfigError as e:
-        raise ConfigError(f"base ({spec.base}): {str(e).splitlines()[0]}") from None
+    base_raw = read_base(path.parent, spec.base)  # the base itself must be valid
     for key in spec.overrides:
         if _known_path(json.loads(validate(base_raw).model_dump_json()), [key]) is not None:
             raise ConfigError(f"overrides.{key}: unknown parameter path in the scenario")

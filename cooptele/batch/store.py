@@ -56,9 +56,10 @@ def read_chunk(out: Path, index: int, expect: np.ndarray, kind: str = "chunks") 
     return chunk_state(out, index, expect, kind)[0]
 
 
-def check_manifest(out: Path, manifest: dict) -> None:
-    """Create the manifest, or refuse an output folder that holds a different sweep."""
-    path = out / MANIFEST
+def check_manifest(out: Path, manifest: dict, what: str = "sweep", name: str = MANIFEST) -> None:
+    """Create the manifest ``out/name``, or refuse an output folder that holds a different
+    ``what`` (a sweep, a tune run: the manifest's ``fingerprint`` decides)."""
+    path = out / name
     if path.is_file():
         try:
             old = json.loads(path.read_text())
@@ -66,11 +67,11 @@ def check_manifest(out: Path, manifest: dict) -> None:
             old = {}
         if old.get("fingerprint") != manifest["fingerprint"]:
             raise ConfigError(
-                f"--out {out}: this folder holds a different sweep ({old.get('name', '?')}, "
+                f"--out {out}: this folder holds a different {what} ({old.get('name', '?')}, "
                 f"fingerprint {old.get('fingerprint', '?')}); choose another folder or delete it"
             )
         return
     if out.exists() and any(p for p in out.iterdir() if not p.name.startswith(".")):
-        raise ConfigError(f"--out {out}: folder is not empty and holds no sweep; choose another folder")
+        raise ConfigError(f"--out {out}: folder is not empty and holds no {what}; choose another folder")
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(manifest, indent=2))

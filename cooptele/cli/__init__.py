@@ -1,4 +1,5 @@
-"""Command line of cooptele: ``fly``, ``mission``, ``study``, ``sweep`` (``cooptele --help``).
+"""Command line of cooptele: ``fly``, ``mission``, ``study``, ``sweep``, ``tune``, ``report``,
+``render`` (``cooptele --help``).
 
 ``main`` is the ``cooptele`` command: every mistake in its input (a bad option, a bad
 config or sweep file, an output folder that cannot be made) ends in one line naming the
@@ -13,7 +14,7 @@ import typer
 from typer._click.exceptions import UsageError
 from typer.exceptions import Abort
 
-from cooptele.cli import fly, mission, study, sweep
+from cooptele.cli import fly, mission, render, report, study, sweep, tune
 from cooptele.cli.common import err
 from cooptele.errors import ConfigError
 
@@ -23,6 +24,9 @@ app.command("fly")(fly.fly)
 app.command("mission")(mission.mission)
 app.command("study")(study.study)
 app.command("sweep")(sweep.sweep)
+app.command("tune")(tune.tune)
+app.command("report")(report.report)
+app.command("render")(render.render)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -87,3 +87,22 @@ def read_scenario(path: str | Path) -> dict[str, Any]:
 def load_config(path: str | Path, overrides: dict[str, Any] | None = None) -> ScenarioConfig:
     """Read a YAML scenario; raise ConfigError (one line per problem) if it is not flyable."""
     return validate(read_scenario(path), overrides)
+
+
+def read_base(parent: Path, base: str) -> dict[str, Any]:
+    """The raw scenario a sweep or tune file names as ``base:`` (a path relative to the
+    file's folder ``parent``), checked valid; a one-line ConfigError otherwise."""
+    path = (Path(parent) / base).resolve()
+    if not path.is_file():
+        raise ConfigError(f"base: no such scenario file {base!r} (relative to {parent})")
+    try:
+        raw = read_scenario(path)
+        validate(raw)
+    except ConfigError as e:
+        raise ConfigError(f"base ({base}): {str(e).splitlines()[0]}") from None
+    return raw
+
+
+def set_dotted(tree: dict, key: str, value: Any) -> None:
+    """``tree[a][b][c] = value`` for ``key`` 'a.b.c' (sections created as needed)."""
+    _set_dotted(tree, key, value)

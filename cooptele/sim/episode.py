@@ -196,7 +196,9 @@ def period(ep: Episode, carry: Carry, k, xs):
     keep = ~diverge  # a diverged sample's state stays at the last healthy step
     ok = carry.active & healthy  # this period counts in the control-rate metrics
     acc = mx.update(carry.acc, ok, k, pos_err, att_err, chi, cmd.saturated, jnp.max(cmd.thrust),
-                    cmd.info.status != Status.CONVERGED, cmd.info.status == Status.INFEASIBLE, diverge)
+                    cmd.info.status != Status.CONVERGED, cmd.info.status == Status.INFEASIBLE, diverge,
+                    cmd.thrust, (params.vehicle.rotor_min, params.vehicle.rotor_max),
+                    jnp.sum((cmd.f_world - carry.f_prev) ** 2))
     new = Carry(plant=select(keep, p_end, p0), f_prev=jnp.where(ok, cmd.f_world, carry.f_prev), acc=acc,
                 source=src.end_period(carry.source, src_end, keep, diverge, k), active=act_end & keep)
     log = StepLog(

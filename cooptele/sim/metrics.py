@@ -1,7 +1,8 @@
 """Flight metrics, accumulated in the scan carry (so batches need no time series).
 
 Hard metrics are what a report reads; ``loss_*`` terms are smooth versions
-of the same quantities for the gradient tuner.
+of the same quantities for the gradient tuner, and :class:`Smooth` (:func:`smooth`) holds
+the smooth surrogates the tuner's objectives read (:mod:`cooptele.tune.objective`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,12 @@ from cooptele.struct import pytree_dataclass
 
 VIOLATION_TOL = 1e-3  # N or N m: a margin chi above this counts as violated
 SUSTAINED_INFEASIBLE_S = 0.5  # s of consecutive INFEASIBLE allocations that make a verdict
+POWER = 8  # exponent of the power means that stand in for a max over time (smooth, <= the max)
+# Scale of one unit of each constraint unit in the softplus of the margins: a margin chi is
+# read as chi / scale, so 1 N of thrust or contact force and 0.1 N m of contact torque
+# weigh the same (the torques are forces on the 4 cm disc and 25 cm tool: ~0.1 m levers).
+UNIT_SCALE = {"N": 1.0, "N m": 0.1}
+ROTOR_SCALE = 0.1  # N, width of the softplus of a rotor's distance past its thrust limits
 
 
 class Outcome(enum.IntEnum):
@@ -56,6 +63,13 @@ class Accumulator:
     infeasible_run: jax.Array  # control steps in a row (so far) with an INFEASIBLE allocation
     max_infeasible_run: jax.Array
     diverged_step: jax.Array  # -1 while healthy
+    # smooth surrogates for the tuner (:class:`Smooth`)
+    sum_pos_err_pow: jax.Array  # sum |x_tilde|^POWER (m^POWER)
+    sum_att_err_pow: jax.Array  # sum angle^POWER (rad^POWER)
+    sum_softplus_margin: jax.Array  # sum over steps, vehicles, constraints of softplus(chi / scale)
+    sum_rotor_softplus: jax.Array  # sum over steps, rotors of softplus past [rotor_min, rotor_max] / ROTOR_SCALE
+    sum_force_rate_sq: jax.Array  # sum |f_k - f_{k-1}|^2 over vehicles (N^2), the allocation's variation
+    sum_thrust_pow: jax.Array  # sum (max rotor thrust / rotor_max)^POWER
 
 
 def init(dtype) -> Accumulator:
@@ -66,13 +80,22 @@ def init(dtype) -> Accumulator:
         violations=jnp.zeros((COUNT,), jnp.int32), worst_margin=jnp.full((COUNT,), -jnp.inf, dtype),
         sum_violation_sq=z, saturated_rotors=i, saturated_steps=i, max_rotor_thrust=z,
         alloc_not_converged=i, infeasible_run=i, max_infeasible_run=i, diverged_step=jnp.asarray(-1, jnp.int32),
+        sum_pos_err_pow=z, sum_att_err_pow=z, sum_softplus_margin=z, sum_rotor_softplus=z, sum_force_rate_sq=z,
+        sum_thrust_pow=z,
     )
 
 
+def margin_scales(dtype):
+    """(C,) the scale of each constraint's margin (its unit's :data:`UNIT_SCALE`), order NAMES."""
+    return jnp.asarray([UNIT_SCALE[u] for u in UNITS], dtype)
+
+
 def update(acc: Accumulator, ok, k, pos_err, att_err, chi, n_sat, rotor_max, alloc_bad, infeasible,
-           diverge) -> Accumulator:
+           diverge, thrust, rotor_limits, force_rate_sq) -> Accumulator:
     """Fold control step k in where ``ok`` (the sample flies and is healthy); ``infeasible``:
-    the allocation was INFEASIBLE; ``diverge`` marks the step at which it diverged."""
+    the allocation was INFEASIBLE; ``diverge`` marks the step at which it diverged;
+    ``thrust`` (n, 4) the rotor commands, ``rotor_limits`` their (min, max) N,
+    ``force_rate_sq`` |f_k - f_{k-1}|^2 summed over vehicles (N^2)."""
     okf = ok.astype(pos_err.dtype)
     oki = ok.astype(jnp.int32)
     viol = jnp.any(chi > VIOLATION_TOL, axis=0)
@@ -93,6 +116,15 @@ def update(acc: Accumulator, ok, k, pos_err, att_err, chi, n_sat, rotor_max, all
         infeasible_run=run,
         max_infeasible_run=jnp.maximum(acc.max_infeasible_run, run),
         diverged_step=jnp.where((acc.diverged_step < 0) & diverge, k.astype(jnp.int32), acc.diverged_step),
+        sum_pos_err_pow=acc.sum_pos_err_pow + okf * pos_err**POWER,
+        sum_att_err_pow=acc.sum_att_err_pow + okf * att_err**POWER,
+        sum_softplus_margin=acc.sum_softplus_margin
+        + okf * jnp.sum(jax.nn.softplus(chi / margin_scales(chi.dtype))),
+        sum_rotor_softplus=acc.sum_rotor_softplus + okf * jnp.sum(
+            jax.nn.softplus((thrust - rotor_limits[1]) / ROTOR_SCALE)
+            + jax.nn.softplus((rotor_limits[0] - thrust) / ROTOR_SCALE)),
+        sum_force_rate_sq=acc.sum_force_rate_sq + okf * force_rate_sq,
+        sum_thrust_pow=acc.sum_thrust_pow + okf * (rotor_max / rotor_limits[1]) ** POWER,
     )
     return new
 
@@ -144,6 +176,49 @@ def finalize(acc: Accumulator, t_control: float) -> Metrics:
         loss_tracking=acc.sum_pos_err_sq / steps,
         loss_violation=acc.sum_violation_sq / steps,
     )
+
+
+@pytree_dataclass
+class Smooth:
+    """Smooth surrogates of the flight's hard metrics, per control step flown (the tuner's terms).
+
+    Attributes:
+      tracking_m: (1/t_f) int |x~| dt, as ``Metrics.tracking_performance_m``.
+      tracking_sq_m2: mean |x~|^2.
+      max_position_m: (mean |x~|^POWER)^(1/POWER), a smooth stand-in for the max, <= it.
+      max_attitude_rad: the same of the object's attitude error.
+      violation: mean over steps of sum over vehicles and constraints of softplus(chi / scale)
+        (dimensionless; ~ log 2 per margin at chi = 0, -> chi / scale for a violated one,
+        -> 0 but never flat for a satisfied one).
+      saturation: mean over steps of sum over rotors of softplus(distance past the rotor limits / ROTOR_SCALE).
+      force_rate_N2: mean |f_k - f_{k-1}|^2 summed over vehicles.
+      thrust_peak: (mean (max rotor thrust / rotor_max)^POWER)^(1/POWER).
+    """
+
+    tracking_m: jax.Array
+    tracking_sq_m2: jax.Array
+    max_position_m: jax.Array
+    max_attitude_rad: jax.Array
+    violation: jax.Array
+    saturation: jax.Array
+    force_rate_N2: jax.Array
+    thrust_peak: jax.Array
+
+
+def _power_mean(s, steps):
+    # the POWER-th root of a mean; guarded at 0 so that its gradient stays finite
+    return (s / steps + 1e-30) ** (1.0 / POWER)
+
+
+def smooth(acc: Accumulator) -> Smooth:
+    """The smooth surrogates of the steps folded into ``acc``."""
+    steps = jnp.maximum(acc.steps, 1).astype(acc.sum_pos_err.dtype)
+    return Smooth(
+        tracking_m=acc.sum_pos_err / steps, tracking_sq_m2=acc.sum_pos_err_sq / steps,
+        max_position_m=_power_mean(acc.sum_pos_err_pow, steps), max_attitude_rad=_power_mean(acc.sum_att_err_pow, steps),
+        violation=acc.sum_softplus_margin / steps, saturation=acc.sum_rotor_softplus / steps,
+        force_rate_N2=acc.sum_force_rate_sq / steps, thrust_peak=_power_mean(acc.sum_thrust_pow, steps),
+    )  # fmt: skip
 
 
 def to_dict(m: Metrics) -> dict:
