@@ -22,6 +22,7 @@ import platform
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from cooptele.fileio import write_json
@@ -34,6 +35,9 @@ def main(argv=None):
     ap.add_argument("--window", type=float, default=10.0, help="s")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--solver", default=None, help="allocation.solver (default: the scenario's)")
+    ap.add_argument("--no-warmup", action="store_true",
+                    help="time the first calls of the compiled programs (they are compiled ahead of time, so the "
+                    "first call runs no compile; for batches whose step takes minutes)")
     ap.add_argument("--out", default="runs/bench/tune_step.json")
     a = ap.parse_args(argv)
 
@@ -52,8 +56,14 @@ def main(argv=None):
         theta = p.space.theta0()
         draws = p.shard(p.draws(tune.spec.train.seed, np.arange(b), tune.offsets["train"]), b)
         ep, carry = p.start(theta, draws)
-        jax.block_until_ready(p.grad(theta, ep, carry, 0))
-        jax.block_until_ready(p.forward(theta, ep, carry, 0))
+        if a.no_warmup:  # compile only
+            k0 = jnp.asarray(0, jnp.int32)
+            th = jnp.asarray(theta, p.dtype)
+            for name in ("grad", "forward"):
+                p.executable(name, th, ep, carry, k0, p.world)
+        else:
+            jax.block_until_ready(p.grad(theta, ep, carry, 0))
+            jax.block_until_ready(p.forward(theta, ep, carry, 0))
         steps, fwd = [], []
         for _ in range(a.repeats):
             t = time.perf_counter()

@@ -5,6 +5,8 @@
 #   bash experiments/gpu.sh closed-loop   # the scripted closed loop, batches 1 to 65536, with MuJoCo C + NumPy
 #   bash experiments/gpu.sh mission       # the 30 s teleoperated mission at 10,000 samples, with MuJoCo C + NumPy
 #   bash experiments/gpu.sh tune          # one tuning step (gradient through the closed loop), batch 1024, 10 s window
+#   bash experiments/gpu.sh tune-files    # cooptele tune on paper_offsets.yaml and mission.yaml, end to end;
+#                                         # resumes from .gpu/tune_runs.tgz (carry .gpu) and writes it to $OUT
 #
 # Several targets in one call: bash experiments/gpu.sh allocation mission
 #
@@ -15,7 +17,7 @@ if [ "$#" -gt 1 ]; then
   for t in "$@"; do bash "$0" "$t"; done
   exit 0
 fi
-target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune}
+target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 { [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \
@@ -37,7 +39,19 @@ case "$target" in
     run 420 python3 -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml --precision float32 \
         --batches 10000 --duration 30 --repeats 1 --baseline-samples 32 --out "$OUT/bench_closed_loop_gpu_mission.json" ;;
   tune)
-    run 540 python3 -m experiments.bench_tune --tune configs/tune/paper_offsets.yaml --batches 256 1024 --window 10 \
+    run 250 python3 -m experiments.bench_tune --tune configs/tune/paper_offsets.yaml --batches 1024 --window 10 --repeats 2 \
         --out "$OUT/bench_tune_gpu.json" ;;
+  tune-files)
+    # Each tune run checkpoints; a call cut short by its limit is continued by the next one
+    # (the runs' folders travel as one archive: copy $OUT/tune_runs.tgz to .gpu/, carry .gpu).
+    mkdir -p /tmp/tune
+    [ -f .gpu/tune_runs.tgz ] && tar xzf .gpu/tune_runs.tgz -C /tmp/tune
+    left=$(( ${DEADLINE:-560} - SECONDS ))
+    for f in paper_offsets mission; do
+      [ -f "/tmp/tune/$f/report.json" ] && continue
+      left=$(( ${DEADLINE:-560} - SECONDS ))
+      [ "$left" -gt 30 ] && run "$left" python3 -m cooptele tune "configs/tune/$f.yaml" --out "/tmp/tune/$f"
+    done
+    tar czf "$OUT/tune_runs.tgz" -C /tmp/tune . ;;
   *) echo "unknown target $target (allocation, closed-loop, mission, tune)"; exit 2 ;;
 esac

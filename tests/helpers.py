@@ -12,6 +12,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pandas as pd
 
 from cooptele.config import load_config, validate
 from cooptele.sim import build, loop
@@ -80,3 +81,26 @@ def offsets_at_max(cfg, n_samples, seed=0):
     r = cfg.contacts.offset_fraction * cfg.object.characteristic_size
     ang = np.random.default_rng(seed).uniform(0, 2 * np.pi, (n_samples, cfg.vehicles.count))
     return r * np.stack([np.cos(ang), np.sin(ang)], -1)
+
+
+def check_tune_outputs(out: Path, tune):
+    """What every tune run writes, checked: history, validation rows, figure, report, tuned YAML."""
+    h = pd.read_parquet(out / "history.parquet")
+    assert list(h["step"]) == list(range(tune.spec.optimizer.steps))
+    for col in ("objective", "grad_norm", "wall_s", "evals", "window", "term.tracking", "term.violation"):
+        assert col in h, col
+    for path in tune.spec.parameters:  # each tuned parameter: its value, log-unit coordinate and gradient
+        for col in (path, f"theta.{path}", f"grad.{path}"):
+            assert any(c == col or c.startswith(col + "[") for c in h.columns), col
+    assert np.all(np.isfinite(h["objective"])) and np.all(h["grad_norm"] > 0)
+    v = pd.read_parquet(out / "validation.parquet")
+    labels = {"initial", "tuned"} | set(tune.spec.baseline.methods if tune.spec.baseline else ())
+    assert set(v["label"]) == labels
+    for lab in labels:
+        assert sorted(v.loc[v["label"] == lab, "sample"]) == list(range(tune.spec.validation.samples))
+    for col in ("score", "violation_steps", "smooth.violation", "outcome", "failed"):
+        assert col in v, col
+    assert (out / "tuning.png").stat().st_size > 10_000
+    assert "Winner on the validation set" in (out / "report.md").read_text()
+    cfg = load_config(out / "tuned.yaml")  # the tuned scenario loads unchanged
+    return h, v, cfg

@@ -7,7 +7,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "cooptele"
 # The layers from the top down: a module may import its own layer's modules and lower ones.
 LAYERS = [
-    {"cli"},
+    {"cli", "__main__"},
     {"batch", "reports", "testing", "tune"},
     {"config"},
     {"sim"},

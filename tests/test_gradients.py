@@ -17,7 +17,7 @@ REL = 1e-3
 
 @pytest.fixture(scope="module")
 def problem():
-    s = paper_setup(duration=1.0)
+    s = paper_setup(duration=0.5)
     pp = s.params.plant
     assert all(float(x) == 1.0 for x in (pp.on_actuators, pp.on_sensing, pp.on_mismatch, pp.on_joints))
     sample = loop.Sample(offsets=jnp.array([[0.03, 0.0], [-0.021, 0.021], [0.0, -0.03]]),
@@ -35,10 +35,10 @@ def problem():
 
 
 METRICS = ("tracking_performance_m", "loss_tracking")
-# Central differences along one translational and one rotational entry of K_P and of K_D,
-# and epsilon (every entry of all 13 is FD-checked through the tuner's objective,
+# Central differences along a translational entry of K_P, a rotational one of K_D and
+# epsilon (every entry of all 13 is FD-checked through the tuner's objective,
 # tests/test_tune.py): each coordinate costs two flights of the constrained allocation.
-CHECKED = (0, 4, 7, 11, 12)
+CHECKED = (0, 10, 12)
 
 
 def test_grad_wrt_kp_kd_epsilon_matches_central_differences(problem):

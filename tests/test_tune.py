@@ -1,4 +1,4 @@
-"""The gain tuner: the CI tune files run end to end through the CLI, the training
+"""The gain tuner: the reference-mode CI tune files run end to end through the CLI, the training
 objective's gradient against central finite differences (float64), a stopped run resumes
 bitwise, bad tune files are refused in one line before any compile.
 
@@ -15,9 +15,9 @@ import pytest
 import yaml
 
 from cooptele.cli import main
-from cooptele.config import load_config
 from cooptele.tune import load_tune, run
 from cooptele.tune.rollout import Problem
+from helpers import check_tune_outputs
 
 ROOT = Path(__file__).resolve().parents[1]
 TUNE = ROOT / "configs" / "tune"
@@ -33,31 +33,9 @@ def paper_run(tmp_path_factory):
     return out
 
 
-def _check_outputs(out: Path, tune):
-    h = pd.read_parquet(out / "history.parquet")
-    assert list(h["step"]) == list(range(tune.spec.optimizer.steps))
-    for col in ("objective", "grad_norm", "wall_s", "evals", "window", "term.tracking", "term.violation"):
-        assert col in h, col
-    for path in tune.spec.parameters:  # each tuned parameter: its value, log-unit coordinate and gradient
-        for col in (path, f"theta.{path}", f"grad.{path}"):
-            assert any(c == col or c.startswith(col + "[") for c in h.columns), col
-    assert np.all(np.isfinite(h["objective"])) and np.all(h["grad_norm"] > 0)
-    v = pd.read_parquet(out / "validation.parquet")
-    labels = {"initial", "tuned"} | set(tune.spec.baseline.methods if tune.spec.baseline else ())
-    assert set(v["label"]) == labels
-    for lab in labels:
-        assert sorted(v.loc[v["label"] == lab, "sample"]) == list(range(tune.spec.validation.samples))
-    for col in ("score", "violation_steps", "smooth.violation", "outcome", "failed"):
-        assert col in v, col
-    assert (out / "tuning.png").stat().st_size > 10_000
-    assert "Winner on the validation set" in (out / "report.md").read_text()
-    cfg = load_config(out / "tuned.yaml")  # the tuned scenario loads unchanged
-    return h, v, cfg
-
-
 def test_paper_ci_runs_end_to_end_and_its_tuned_yaml_flies_as_validated(paper_run, tmp_path):
     tune = load_tune(PAPER_CI)
-    _, v, cfg = _check_outputs(paper_run, tune)
+    _, v, cfg = check_tune_outputs(paper_run, tune)
     report = yaml.safe_load((paper_run / "report.json").read_text())
     np.testing.assert_allclose(cfg.gains.kp, report["tuned"]["gains.kp"], rtol=0, atol=0)
     assert cfg.gains.epsilon == report["tuned"]["gains.epsilon"]
@@ -81,17 +59,9 @@ def test_paper_ci_runs_end_to_end_and_its_tuned_yaml_flies_as_validated(paper_ru
 def test_stressed_ci_runs_end_to_end(tmp_path):
     out = tmp_path / "stressed"
     assert main(["tune", str(TUNE / "stressed_ci.yaml"), "--out", str(out)]) == 0
-    _, v, cfg = _check_outputs(out, load_tune(TUNE / "stressed_ci.yaml"))
+    _, v, cfg = check_tune_outputs(out, load_tune(TUNE / "stressed_ci.yaml"))
     assert cfg.vehicles.cone_half_angle_deg == 10.0
     assert v["violation_steps"].max() > 0  # the constraints are active: the stressed case's point
-
-
-@pytest.mark.slow  # its own programs (the operator source): minutes of compile
-def test_mission_ci_runs_end_to_end(tmp_path):
-    out = tmp_path / "mission"
-    assert main(["tune", str(TUNE / "mission_ci.yaml"), "--out", str(out)]) == 0
-    _, v, _ = _check_outputs(out, load_tune(TUNE / "mission_ci.yaml"))
-    assert "min_clearance_m" in v and "completed" in v
 
 
 def test_training_objective_gradient_matches_central_differences(paper_run):

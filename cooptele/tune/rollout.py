@@ -163,6 +163,11 @@ class Problem:
                 s.validation.lanes, tuple(d.id for d in self.devices))
 
     def _call(self, name, *args):
+        return self.executable(name, *args)(*args)
+
+    def executable(self, name, *args):
+        """The compiled program ``name`` ("start", "forward", "grad", ...) for these
+        arguments' shapes: compiled ahead of time on first use, timed in ``compile_s``."""
         fn = self._compiled.get(name)
         if fn is None:
             leaves, tree = jax.tree.flatten(args)
@@ -174,7 +179,7 @@ class Problem:
                 fn = _EXECUTABLES[key] = self._jit[name].lower(*args).compile()
             self._compiled[name] = fn
             self.compile_s[name] = time.perf_counter() - t0
-        return fn(*args)
+        return fn
 
     def start(self, theta, draws: Draws):
         """(Episode, Carry) batched, at t = 0 with the gains of ``theta``."""
