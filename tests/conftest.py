@@ -22,14 +22,3 @@ import cooptele  # noqa: E402,F401  (turns the cache on)
 
 jax.config.update("jax_enable_x64", True)
 
-# The files whose compiles take longest, in that order, go to the workers first (longest
-# first: the last file to start is then a short one and the two workers end together).
-# pytest-xdist would otherwise hand out the files with the most tests first
-# (--no-loadscope-reorder in pyproject.toml keeps this order instead).
-LONGEST_FIRST = ("test_tune_mission.py", "test_tune.py", "test_gradients.py", "test_flight.py", "test_mission.py",
-                 "test_batch.py", "test_allocation_boundary.py", "test_socp.py", "test_allocation_loop.py")
-
-
-def pytest_collection_modifyitems(config, items):
-    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))

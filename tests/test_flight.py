@@ -39,6 +39,7 @@ def test_flight_with_10_percent_contact_offsets_within_bound(setup):
     np.testing.assert_allclose(np.asarray(m.max_position_error_m)[0], float(m0.max_position_error_m), rtol=1e-9)
 
 
+@pytest.mark.slow  # a check of the suite's own helper (its own compile of loop.fly)
 def test_segments_fly_the_same_steps_as_one_scan():
     """The suite's segmented flights (helpers.fly) against loop.fly's single scan."""
     s = paper_setup(duration=2.0, **CLOSED_FORM)
