@@ -5,6 +5,7 @@
 #   bash experiments/gpu.sh closed-loop   # the scripted closed loop, batches 1 to 65536, with MuJoCo C + NumPy
 #   bash experiments/gpu.sh mission       # the 30 s teleoperated mission at 10,000 samples, with MuJoCo C + NumPy
 #   bash experiments/gpu.sh tune          # one tuning step (gradient through the closed loop), batch 1024, 10 s window
+#   bash experiments/gpu.sh calibration   # operators fitted to the feedback-off arm, then the calibrated study
 #   bash experiments/gpu.sh tune-files    # cooptele tune on paper_offsets.yaml and mission.yaml, end to end;
 #                                         # resumes from .gpu/tune_runs.tgz (carry .gpu) and writes it to $OUT
 #
@@ -17,7 +18,7 @@ if [ "$#" -gt 1 ]; then
   for t in "$@"; do bash "$0" "$t"; done
   exit 0
 fi
-target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files}
+target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 { [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \
@@ -41,6 +42,17 @@ case "$target" in
   tune)
     run 250 python3 -m experiments.bench_tune --tune configs/tune/paper_offsets.yaml --batches 1024 --window 10 --repeats 2 \
         --out "$OUT/bench_tune_gpu.json" ;;
+  calibration)
+    # The operator population fitted to the paper's feedback-off arm (two Sobol rounds of
+    # 48 x 64 and 24 x 128 missions), then the prediction: both arms of 1000 subjects of
+    # the calibrated scenario, nothing refitted (float32, as the GPU benchmarks).
+    run 330 python3 -m experiments.calibrate_operators --config configs/mission.yaml --design 48 --subjects 64 \
+        --refine 24 --refine-subjects 128 --chunk 3072 --lanes 1536 --set precision=float32 \
+        --out /tmp/cal --scenario-out "$OUT/mission_calibrated.yaml"
+    cp /tmp/cal/calibration.json /tmp/cal/design.csv "$OUT/"
+    run 230 python3 -m cooptele study "$OUT/mission_calibrated.yaml" --subjects 1000 --chunk 2000 --lanes 1000 \
+        --out /tmp/study
+    cp /tmp/study/table.md /tmp/study/table.json /tmp/study/subjects.csv /tmp/study/study.png "$OUT/" ;;
   tune-files)
     # Each tune run checkpoints; a call cut short by its limit is continued by the next one
     # (the runs' folders travel as one archive: copy $OUT/tune_runs.tgz to .gpu/, carry .gpu).

@@ -273,7 +273,8 @@ def test_study_cli_tiny_and_resumable(tmp_path):
     res_df = pd.read_parquet(out / "results.parquet")
     on, off = res_df[res_df["point"] == 0].set_index("draw"), res_df[res_df["point"] == 1].set_index("draw")
     assert (on["operator.delay_s"] == off["operator.delay_s"]).all()
-    assert (on["mean_feedback_force_N"] > 0).all() and (off["mean_feedback_force_N"] < 1e-9).all()
+    # feedback off: the information forces off, the device's centring spring still felt
+    assert (on["mean_feedback_force_N"] > 0).all() and (off["mean_feedback_force_N"] > 0).all()
     # resume: chunk 1 lost, chunk 0 kept (its file is not rewritten)
     (out / "chunks" / "chunk_000001.parquet").unlink()
     mtime0 = (out / "chunks" / "chunk_000000.parquet").stat().st_mtime_ns

@@ -54,12 +54,12 @@ def test_mean_subject_and_routes():
     s = op.mean_subject(POP)
     assert op.ROUTES[int(s.route)] == "right"  # likeliest by default
     assert float(s.delay) == pytest.approx(0.2)
-    # Route corners keep the margin (1 m) from the box faces (x in [-3.6, -0.6], y in [-3, 3],
-    # top at z = 2): the right route at y = -4.
-    np.testing.assert_allclose(s.waypoints[1], [0.4, -4.0, 0.0])
-    np.testing.assert_allclose(s.waypoints[2], [-4.6, -4.0, 0.0])
+    # Route corners keep the margin (0.9 m) from the box faces (x in [-3.6, -0.6], y in [-3, 3],
+    # top at z = 2): the right route at y = -3.9.
+    np.testing.assert_allclose(s.waypoints[1], [0.3, -3.9, 0.0])
+    np.testing.assert_allclose(s.waypoints[2], [-4.5, -3.9, 0.0])
     over = op.mean_subject(POP, route=0)
-    np.testing.assert_allclose(over.waypoints[1], [0.4, 0.0, 3.0])
+    np.testing.assert_allclose(over.waypoints[1], [0.3, 0.0, 2.9])
 
 
 def test_population_config_validation():
@@ -211,3 +211,77 @@ def test_jit_vmap_over_subjects_and_feedback_only_through_the_force():
     names = {f for f in op.OperatorParams.__dataclass_fields__}
     assert names.isdisjoint(fb.FeedbackParams.__dataclass_fields__)
     assert not any(w in n for n in names for w in ("feedback", "haptic", "weight"))
+
+
+# ----------------------------------------------------------------------------- haptic behaviours
+
+
+def _hold(subj, f_extra, seconds=3.0):
+    """The subject on the device with the centring spring (22) alone plus a constant force
+    ``f_extra`` (3,) on the probe, the team seen standing at the start (a static view):
+    the probe settles where the subject's aimed-for displacement and the forces balance."""
+    obs = op.camera_view(ENV, ENV.start)
+
+    def body(carry, _):
+        ds, os_ = carry
+        os_, f_h = op.operator_step(subj, os_, obs, dv.probe_of(ds), DT)
+        f_c = fb.centring_force(FB_ON, ds.x_m, ds.v_m) + f_extra
+        return (dv.device_step(DEV, ds, f_h, f_c, DT), os_), None
+
+    init = (dv.device_init(DEV, ENV.start), op.operator_init(subj, jax.random.PRNGKey(0)))
+    (ds, os_), _ = jax.lax.scan(body, init, None, length=int(seconds / DT))
+    return ds.x_m, os_.felt
+
+
+def test_spring_feed_forward_and_haptic_slowing_on_the_device():
+    """A noiseless subject aiming at a constant velocity (no speed integral): with an
+    internal spring model equal to the device's (22)-(23) the probe settles at the
+    displacement it aims for, without one it falls short by the spring force over the
+    arm stiffness; an unexpected 3 N force is felt as 3 N and slows the aim by
+    1/(1 + 3 N / force_slow)."""
+    base = op.mean_subject(POP, route=2).replace(
+        motor_noise=jnp.asarray(0.0), percept_noise=jnp.asarray(0.0), speed_gain=jnp.asarray(0.0),
+        spring_k=FB_ON.k_h[0], spring_reach=FB_ON.x_max, force_slow=jnp.asarray(1e9))
+    cases = [base, base.replace(spring_k=jnp.asarray(0.0)), base, base.replace(force_slow=jnp.asarray(2.0))]
+    push = np.zeros((4, 3))
+    heading = (base.waypoints[1] - base.waypoints[0]) / np.linalg.norm(base.waypoints[1] - base.waypoints[0])
+    push[2:] = -3.0 * np.asarray(heading)  # against the aimed-for direction
+    x_m, felt = jax.jit(jax.vmap(_hold))(_stack(cases), jnp.asarray(push))
+    x_m, felt = np.asarray(x_m), np.asarray(felt)
+    c, k = 1.0 / float(base.gain_belief), float(base.k_arm)
+    k_h, x_max = float(FB_ON.k_h[0]), float(FB_ON.x_max)
+
+    def aim(slow=1.0):
+        return float(op.soft_clip(jnp.asarray([c * float(base.cruise_speed) * slow, 0.0, 0.0]), base.reach)[0])
+
+    def settle(a, spring_k, push_n):
+        """Where k (a + ff/k - x) = k_h sat(x) + push: the arm (aiming at a, with the
+        feed-forward ff of its spring model) against the spring and the push (bisection)."""
+        hand = a + spring_k * min(a, x_max) / k
+        lo, hi = -1.0, 1.0
+        for _ in range(200):
+            x = 0.5 * (lo + hi)
+            lo, hi = (x, hi) if k * (hand - x) - k_h * min(x, x_max) - push_n > 0 else (lo, x)
+        return x
+
+    assert aim() > x_max  # the aimed-for displacement saturates the spring
+    np.testing.assert_allclose(np.linalg.norm(x_m[0]), aim(), atol=1e-3)  # feed-forward: on target
+    np.testing.assert_allclose(np.linalg.norm(x_m[1]), settle(aim(), 0.0, 0.0), atol=1e-3)  # none: short
+    assert aim() - np.linalg.norm(x_m[1]) > 5e-3
+    np.testing.assert_allclose(np.linalg.norm(felt[0]), 0.0, atol=0.1)  # the expected spring is not "felt"
+    np.testing.assert_allclose(np.linalg.norm(felt[2]), 3.0, atol=0.15)  # the unexpected push is
+    np.testing.assert_allclose(np.linalg.norm(x_m[2]), settle(aim(), k_h, 3.0), atol=1.5e-3)  # no slowing
+    slow = 1.0 / (1.0 + np.linalg.norm(felt[3]) / 2.0)
+    assert slow < 0.5
+    np.testing.assert_allclose(np.linalg.norm(x_m[3]), settle(aim(slow), k_h, 3.0), atol=1.5e-3)
+
+
+def test_soft_clip_is_the_identity_near_zero_and_never_beyond_the_reach():
+    r = jnp.asarray(0.075)
+    small = jnp.array([1e-4, -2e-4, 0.0])
+    np.testing.assert_allclose(op.soft_clip(small, r), small, rtol=1e-5)
+    for n in (0.05, 0.075, 0.2, 10.0):
+        v = op.soft_clip(jnp.array([n, 0.0, 0.0]), r)
+        assert float(jnp.linalg.norm(v)) <= float(r) and float(v[0]) > 0
+    g = jax.grad(lambda x: op.soft_clip(jnp.array([x, 0.0, 0.0]), r)[0])(0.2)
+    assert np.isfinite(float(g)) and float(g) > 0

@@ -299,21 +299,37 @@ def load_sweep(path: str | Path, chunk: int | None = None, lanes: int | None = N
     return Sweep(spec, base_raw, path)
 
 
-# Grid point 1 of a study: every information and mechanics term of (21) off.
-FEEDBACK_OFF = {"centring": {"enabled": False}, "obstacle": {"enabled": False}, "tracking": {"enabled": False}}
+# The terms of (21): the centring spring (22) is the device's rate-control mechanics, the
+# obstacle (24)-(25) and tracking (26) forces are the information the feedback carries.
+FEEDBACK_TERMS = ("centring", "obstacle", "tracking")
+# The "feedback off" arm of a study, as the paper means it: the information forces off,
+# the device's centring spring kept (docs/modeling.md, "The study's arms").
+INFORMATION_TERMS = ("obstacle", "tracking")
+
+
+def feedback_off(terms=INFORMATION_TERMS) -> dict:
+    """The feedback override with ``terms`` of (21) switched off (the study's second arm)."""
+    bad = [t for t in terms if t not in FEEDBACK_TERMS]
+    if bad or not terms:
+        raise ConfigError(f"--off {','.join(terms) or '(none)'}: each term must be one of {', '.join(FEEDBACK_TERMS)}"
+                          " and at least one given")
+    return {t: {"enabled": False} for t in dict.fromkeys(terms)}
 
 
 def study_sweep(config: str | Path, subjects: int, *, seed: int = 0, chunk: int = 64, lanes: int = 16,
-                time_limit: float | None = None, overrides: dict[str, Any] | None = None) -> Sweep:
+                time_limit: float | None = None, overrides: dict[str, Any] | None = None,
+                off=INFORMATION_TERMS) -> Sweep:
     """The with/without-feedback study as a mission sweep: ``subjects`` surrogate operators
-    (draws), each at grid point 0 (the scenario's feedback) and point 1 (feedback off),
+    (draws), each at grid point 0 (the scenario's feedback) and point 1 (the terms ``off``
+    of (21) switched off: by default the information forces, the centring spring kept),
     contact offsets within the scenario's ``contacts.offset_fraction``."""
     path = Path(config)
+    grid_off = feedback_off(tuple(off))
     base_raw = read_scenario(path)
     base = validate(base_raw, overrides)
     body = {"base": str(path.resolve()), "overrides": dict(overrides or {}), "samples": subjects, "seed": seed,
             "chunk": chunk, "lanes": lanes, "name": "study", "mode": "mission", "time_limit": time_limit,
-            "grid": {"feedback": [{}, FEEDBACK_OFF]},
+            "grid": {"feedback": [{}, grid_off]},
             "random": {"contacts.offsets": {"disc": base.contacts.offset_fraction}}}
     try:
         spec = SweepSpec.model_validate(body)
@@ -322,4 +338,5 @@ def study_sweep(config: str | Path, subjects: int, *, seed: int = 0, chunk: int 
     return Sweep(spec, base_raw, None)
 
 
-__all__ = ["ConfigError", "Sweep", "SweepSpec", "load_sweep", "study_sweep", "RANDOM_GAIN_PATHS", "_set_dotted"]
+__all__ = ["ConfigError", "FEEDBACK_TERMS", "INFORMATION_TERMS", "Sweep", "SweepSpec", "feedback_off", "load_sweep",
+           "study_sweep", "RANDOM_GAIN_PATHS", "_set_dotted"]

@@ -2,8 +2,9 @@
 each flying the mission with and without haptic feedback (same subject, noise and contact
 offsets), beside the paper's Table I.
 
-A mission sweep on the batch engine (the scenario's feedback at grid point 0, every term
-off at point 1; the same Parquet chunks, resume and fingerprint as every sweep), then
+A mission sweep on the batch engine (the scenario's feedback at grid point 0; at point 1
+the information forces (24)-(26) off, the device's centring spring (22) kept, or the
+terms named by ``--off``; the same Parquet chunks, resume and fingerprint as every sweep), then
 ``table.md``, ``table.json``, ``subjects.csv`` and ``study.png`` from its rows.
 """
 
@@ -35,19 +36,22 @@ def study(
     chunk: Annotated[int, typer.Option(min=1, max=1_048_576, help="missions per stored chunk")] = 64,
     lanes: Annotated[int, typer.Option(min=1, max=1_048_576, help="compiled vmap width")] = 16,
     time_limit: Annotated[Optional[float], typer.Option(min=0.01, max=3600, help="s, mission time limit (default: flight.duration)")] = None,
+    off: Annotated[Optional[list[str]], typer.Option("--off", help="a term of (21) the feedback-off arm switches off, "
+                                                     "repeatable: obstacle, tracking (the default: both), centring")] = None,
 ) -> None:
     """A population flown with and without haptic feedback, beside the paper's Table I."""
     load(config, overrides)  # a bad scenario or override: one line per mistake, before anything else
     import jax
 
     from cooptele.batch import run, study_sweep
+    from cooptele.batch.spec import INFORMATION_TERMS
     from cooptele.config import parse_overrides
     from cooptele.reports import mission_figures as mf
     from cooptele.reports.study import PAPER, study_rows, summarise, table_markdown
 
     try:
         sw = study_sweep(config, subjects, seed=seed, chunk=chunk, lanes=lanes, time_limit=time_limit,
-                         overrides=parse_overrides(overrides))
+                         overrides=parse_overrides(overrides), off=tuple(off) if off else INFORMATION_TERMS)
     except ConfigError as e:
         raise fail(e) from None
     prepare_out(out)
@@ -68,7 +72,8 @@ def study(
     command = "cooptele study " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else f"cooptele study {config} --subjects {subjects}"
     info = {"subjects": subjects, "seed": seed, "time limit s": round(sw.configs[0].flight.duration
                                                                       if time_limit is None else time_limit, 3),
-            "wall s": round(wall, 1), "config": str(config)}  # fmt: skip
+            "wall s": round(wall, 1), "config": str(config),
+            "feedback off": ", ".join(off or INFORMATION_TERMS) + " off"}  # fmt: skip
     atomic_write_text(out / "table.md", table_markdown(summary, command, info))
     atomic_write_text(out / "table.json", json.dumps({"command": command, "info": info, "paper": PAPER, "ours": summary},
                                                      indent=2))

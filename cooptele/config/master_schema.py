@@ -262,22 +262,27 @@ class OperatorConfig(_Strict):
     tau_muscle: Dist = _d(0.06, 0.015, 0.03, 0.12, "s, neuromuscular lag")
     motor_noise: Dist = _d(0.3, 0.1, 0.0, 0.8, "N, std of the OU motor-noise force per axis")
     motor_tau: Dist = _d(0.1, 0.03, 0.03, 0.3, "s, motor-noise correlation time")
-    percept_noise: Dist = _d(0.002, 0.001, 0.0, 0.006, "m/m, lateral perception error per m of range")
+    percept_noise: Dist = _d(0.01, 0.004, 0.0, 0.025, "m/m, lateral perception error per m of range")
     depth_factor: Dist = _d(3.0, 0.5, 1.0, 5.0, "depth / lateral perception error ratio")
     percept_tau: Dist = _d(1.5, 0.4, 0.5, 3.0, "s, perception-error correlation time")
     tau_pos: Dist = _d(0.1, 0.02, 0.05, 0.2, "s, visual tracker position time constant")
     tau_vel: Dist = _d(0.4, 0.1, 0.15, 0.8, "s, visual tracker velocity time constant")
     memory_tau: Dist = _d(0.5, 0.15, 0.1, 2.0, "s, hidden: last-seen -> felt-command velocity estimate")
     hidden_drift: Dist = _d(0.05, 0.02, 0.0, 0.15, "m/sqrt(s), drift of the position estimate while hidden")
-    cruise_speed: Dist = _d(0.5, 0.08, 0.3, 0.75, "m/s, wanted team speed")
+    cruise_speed: Dist = _d(0.6, 0.1, 0.3, 0.9, "m/s, wanted team speed")
     lookahead: Dist = _d(0.6, 0.15, 0.3, 1.2, "m, pursuit look-ahead")
     slow_radius: Dist = _d(0.8, 0.2, 0.4, 1.5, "m, slow-down distance before the target")
     min_speed: Dist = _d(0.05, 0.015, 0.02, 0.1, "m/s, final-approach speed floor")
     gain_belief: Dist = _d(10.0, 1.5, 6.0, 15.0, "1/s, believed rate gain (device default 10)")
     speed_gain: Dist = _d(1.0, 0.3, 0.2, 2.0, "1/s, visual speed-correction integral gain")
     speed_leak: Dist = _d(3.0, 1.0, 1.0, 8.0, "s, leak of that integral")
-    reach: Dist = _d(0.055, 0.006, 0.04, 0.07, "m, largest probe displacement aimed for")
-    margin: Dist = _d(1.0, 0.15, 0.7, 1.5, "m, CoM clearance kept from the box at route corners")
+    reach: Dist = _d(0.075, 0.005, 0.06, 0.08, "m, probe displacement where the aimed-for one saturates "
+                     "(smoothly; the device's travel)")
+    spring_k: Dist = _d(55.0, 10.0, 0.0, 90.0, "N/m, internal model of the centring stiffness K_h (feed-forward; "
+                        "0: none)")
+    spring_reach: Dist = _d(0.04, 0.008, 0.01, 0.08, "m, where that model saturates (x_max of (23): 0.04)")
+    force_slow: Dist = _d(3.0, 1.0, 1.0, 6.0, "N, unexpected felt force that halves the wanted speed")
+    margin: Dist = _d(0.9, 0.25, 0.45, 1.6, "m, CoM clearance kept from the box at route corners")
     routes: RouteConfig = RouteConfig()
     buffer_len: int = Field(
         512, ge=2, le=4096, description="ticks, delay ring buffer (max delay = buffer_len - 1 ticks)"
@@ -291,7 +296,7 @@ class OperatorConfig(_Strict):
                 f"delay_ms.high = {self.delay_ms.high} ms exceeds the buffer ({self.buffer_len - 1} ticks at 1 kHz)"
             )
         for name in SUBJECT_FIELDS:
-            if name in ("delay", "motor_noise", "percept_noise", "hidden_drift"):
+            if name in ("delay", "motor_noise", "percept_noise", "hidden_drift", "spring_k"):
                 continue
             if getattr(self, name).low <= 0:
                 raise ValueError(f"{name}.low: must be > 0")

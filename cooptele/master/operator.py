@@ -16,13 +16,18 @@ One subject is a pure ``(operator_init, operator_step)`` pair. Per 1 kHz tick:
    the box; over / left / right drawn per subject) with a look-ahead point, cruise
    speed and a slow-down near the target. The wanted team velocity becomes a wanted
    probe displacement through the subject's belief of the rate gain, plus a leaky
-   integral of the perceived speed error (visual speed regulation), limited to a reach.
+   integral of the perceived speed error (visual speed regulation), saturated smoothly
+   at the reach (the device's travel), not cut off. The wanted speed falls as the
+   unexpected force felt on the probe rises (haptic-aware slowing).
 6. **Arm**: a first-order neuromuscular lag on the hand target, the arm impedance
-   ``f_h = K_arm (x_hand - x_m) - B_arm x'_m`` and OU motor-noise force.
+   ``f_h = K_arm (x_hand - x_m) - B_arm x'_m`` and OU motor-noise force. The hand target
+   carries a feed-forward of the subject's internal model of the device's centring
+   spring, so the probe reaches the displacement aimed for against it.
 
 The operator reads only the camera observation and the probe it holds (position and
 velocity); nothing of the controller and nothing about whether feedback is on. Haptic
-feedback reaches it only as the device force moving the probe against the arm. The
+feedback reaches it only as the device force moving the probe against the arm, and as
+the force the subject feels beyond the one its spring model expects. The
 PRNG key is carried in the state and split the same way every tick, so a subject's
 noise streams do not depend on the forces it meets.
 """
@@ -38,6 +43,7 @@ from cooptele.struct import pytree_dataclass, static_field
 
 ROUTES = ("over", "left", "right")  # route index -> name; left = +y side, right = -y side
 _HOLD_RADIUS = 0.1  # m; inside it the final-approach speed floor fades to zero
+_FELT_TAU = 0.1  # s, low-pass of the felt force (the hand's force sense, not a twitch reflex)
 
 
 # --------------------------------------------------------------------------- camera
@@ -135,7 +141,10 @@ class OperatorParams:
       gain_belief: ()  the subject's belief of the rate gain ``k_scale``, 1/s.
       speed_gain: ()  integral gain of the visual speed correction, 1/s.
       speed_leak: ()  leak time of that integral, s.
-      reach: ()  largest probe displacement the subject aims for, m.
+      reach: ()  probe displacement at which the aimed-for one saturates (smoothly), m.
+      spring_k: ()  stiffness of the subject's internal model of the centring spring, N/m.
+      spring_reach: ()  displacement where that model saturates, m.
+      force_slow: ()  unexpected felt force that halves the wanted speed, N.
       route: ()  int, index into :data:`ROUTES`.
       waypoints: (K+1, 3)  route polyline from the start to the target (world, m).
       buffer_len: static int, ring-buffer slots (max delay = (buffer_len - 1) dt).
@@ -162,6 +171,9 @@ class OperatorParams:
     speed_gain: jax.Array
     speed_leak: jax.Array
     reach: jax.Array
+    spring_k: jax.Array
+    spring_reach: jax.Array
+    force_slow: jax.Array
     route: jax.Array
     waypoints: jax.Array
     buffer_len: int = static_field(default=512)
@@ -183,6 +195,7 @@ SUBJECT_FIELDS = (
     "depth_factor", "percept_tau", "tau_pos", "tau_vel", "memory_tau", "hidden_drift",
     "cruise_speed",
     "lookahead", "slow_radius", "min_speed", "gain_belief", "speed_gain", "speed_leak", "reach",
+    "spring_k", "spring_reach", "force_slow",
 )  # fmt: skip
 
 
@@ -290,6 +303,7 @@ class OperatorState:
       segment: ()  int, current route segment (monotone).
       speed_int: (3,)  leaky integral of the speed correction (probe displacement), m.
       hand: (3,)  neuromuscularly filtered hand target (probe frame), m.
+      felt: (3,)  low-passed force on the probe beyond the one the spring model expects, N.
     """
 
     key: jax.Array
@@ -301,6 +315,7 @@ class OperatorState:
     segment: jax.Array
     speed_int: jax.Array
     hand: jax.Array
+    felt: jax.Array
 
 
 def operator_init(params: OperatorParams, key: jax.Array) -> OperatorState:
@@ -323,7 +338,23 @@ def operator_init(params: OperatorParams, key: jax.Array) -> OperatorState:
         segment=jnp.zeros((), jnp.int32),
         speed_int=zeros,
         hand=zeros,
+        felt=zeros,
     )
+
+
+def soft_clip(v: jax.Array, r: jax.Array) -> jax.Array:
+    """``v`` (3,) with its norm mapped through ``r tanh(|v|/r)``: linear near 0, never
+    beyond ``r``, smooth (a saturating reach rather than a cut-off)."""
+    n = safe_norm(v)
+    return v * (r * jnp.tanh(n / r) / jnp.maximum(n, 1e-12))
+
+
+def _spring_model(params: OperatorParams, x: jax.Array) -> jax.Array:
+    """The force (3,) N the subject expects the centring spring to push back with at
+    probe displacement ``x``: its internal model of (22)-(23), stiffness and saturation."""
+    n = safe_norm(x)
+    return -params.spring_k * jnp.where(n <= params.spring_reach, x,
+                                        x * (params.spring_reach / jnp.maximum(n, params.spring_reach)))
 
 
 def _ou(x: jax.Array, tau: jax.Array, sigma: jax.Array, xi: jax.Array, dt: float) -> jax.Array:
@@ -416,20 +447,29 @@ def operator_step(
     d_target = safe_norm(params.waypoints[-1] - p_hat)
     speed = jnp.minimum(params.cruise_speed * d_target / params.slow_radius, params.cruise_speed)
     speed = jnp.maximum(speed, params.min_speed * jnp.minimum(d_target / _HOLD_RADIUS, 1.0))
+    speed = speed / (1.0 + safe_norm(state.felt) / params.force_slow)  # haptic-aware slowing
     v_want = speed * heading
     c = 1.0 / params.gain_belief
     speed_int = state.speed_int * jnp.exp(-dt / params.speed_leak) + jnp.where(
         seen, dt * params.speed_gain * c * (v_want - v_hat), 0.0
     )
-    speed_int = clip_norm(speed_int, params.reach)
-    target = clip_norm(c * v_want + speed_int, params.reach)
+    speed_int = clip_norm(speed_int, params.reach)  # anti-windup of the integral
+    target = soft_clip(c * v_want + speed_int, params.reach)
+    # Feed-forward of the internal spring model: the hand aims beyond the target by the
+    # deflection the arm's stiffness needs to hold the expected spring force there.
+    target = target - _spring_model(params, target) / params.k_arm
 
     # Arm: neuromuscular lag, impedance, motor noise.
     hand = state.hand + (dt / params.tau_muscle) * (target - state.hand)
     motor = _ou(
         state.motor, params.motor_tau, params.motor_noise, jax.random.normal(k_motor, (3,), dtype), dt
     )
-    f_h = params.k_arm * (hand - probe.x) - params.b_arm * probe.v + motor
+    f_arm = params.k_arm * (hand - probe.x) - params.b_arm * probe.v
+    f_h = f_arm + motor
+    # What the hand feels beyond its spring model: the device force balancing the arm's
+    # (-f_arm, the probe's inertia neglected) minus the expected spring force.
+    unexpected = -f_arm - _spring_model(params, probe.x)
+    felt = state.felt + (dt / _FELT_TAU) * (unexpected - state.felt)
     new = OperatorState(
         key=key,
         delay=line,
@@ -440,6 +480,7 @@ def operator_step(
         segment=segment,
         speed_int=speed_int,
         hand=hand,
+        felt=felt,
     )
     return new, f_h
 

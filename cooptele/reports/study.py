@@ -75,6 +75,38 @@ def summarise(rows: list[dict]) -> dict:
         d = np.array([on[s][key] - off[s][key] for s in both])
         paired[key] = {"mean": float(d.mean()) if len(d) else None, "ci95": list(bootstrap_mean(d)) if len(d) > 1 else [None, None]}
     out["paired_on_minus_off"] = paired
+    out["at_paper_size"] = paper_size_intervals(rows)
+    return out
+
+
+def paper_size_intervals(rows: list[dict], subjects: int = 10, n_boot: int = 4000, seed: int = 0) -> dict:
+    """What a study of ``subjects`` subjects (the paper's ten, each flying both arms) would
+    report, drawn from the simulated population: 95 % ranges of Table I's statistics over
+    ``n_boot`` such studies (the same subjects resampled for both arms, as the paper's did
+    both). A study whose arm has fewer than two completed trials has no std (left out)."""
+    rng = np.random.default_rng(seed)
+    ids = sorted({x["subject"] for x in rows if x["outcome"] != "INVALID_START"})
+    by = {(x["subject"], x["feedback"]): x for x in rows}
+    ids = [i for i in ids if (i, "on") in by and (i, "off") in by]
+    if len(ids) < 2:
+        return {}
+    out = {}
+    for arm in ("on", "off"):
+        arr = {k: np.array([float(by[(i, arm)][k]) for i in ids]) for k in ("collided", "completed", "t_f_s",
+                                                                           "tracking_performance_m")}
+        stats = {"failure": [], "t_f_mean": [], "t_f_std": [], "tracking_mean": [], "tracking_std": []}
+        for _ in range(n_boot):
+            pick = rng.integers(0, len(ids), subjects)
+            done = arr["completed"][pick] > 0.5
+            stats["failure"].append(arr["collided"][pick].mean())
+            if done.sum() >= 2:
+                for key, col in (("t_f", "t_f_s"), ("tracking", "tracking_performance_m")):
+                    v = arr[col][pick][done]
+                    stats[f"{key}_mean"].append(v.mean())
+                    stats[f"{key}_std"].append(v.std(ddof=1))
+        out[arm] = {k: [float(x) for x in np.percentile(v, [2.5, 97.5])] if v else [None, None]
+                    for k, v in stats.items()}
+    out["subjects"], out["studies"] = subjects, n_boot
     return out
 
 
@@ -124,6 +156,19 @@ def table_markdown(summary: dict, command: str, info: dict) -> str:
                  f"t_f {_fmt(p['t_f_s']['mean'], 2)} s CI95 [{_fmt(p['t_f_s']['ci95'][0], 2)}, {_fmt(p['t_f_s']['ci95'][1], 2)}]; "
                  f"tracking {_fmt(p['tracking_performance_m']['mean'], 4)} m CI95 [{_fmt(p['tracking_performance_m']['ci95'][0], 4)}, "
                  f"{_fmt(p['tracking_performance_m']['ci95'][1], 4)}].")  # fmt: skip
+    small = summary.get("at_paper_size") or {}
+    if small:
+        lines += ["", f"What a study of {small['subjects']} subjects drawn from this population would report "
+                  f"(95 % ranges over {small['studies']} such studies, both arms by the same subjects):", "",
+                  "| quantity | paper, on | 10-subject range, on | paper, off | 10-subject range, off |",
+                  "| --- | --- | --- | --- | --- |"]
+        paper_cols = {"failure": ("0.10", "0.20"), "t_f_mean": ("26.88", "27.82"), "t_f_std": ("5.21", "3.92"),
+                      "tracking_mean": ("0.134", "0.172"), "tracking_std": ("0.038", "0.038")}
+        for key, (p_on, p_off) in paper_cols.items():
+            nd = 2 if key.startswith(("t_f", "failure")) else 4
+            rng_on, rng_off = (small[arm][key] for arm in ("on", "off"))
+            lines.append(f"| {key} | {p_on} | [{_fmt(rng_on[0], nd)}, {_fmt(rng_on[1], nd)}] "
+                         f"| {p_off} | [{_fmt(rng_off[0], nd)}, {_fmt(rng_off[1], nd)}] |")
     lines.append("")
     lines.append("Failure-rate intervals: Wilson score; mean intervals: percentile bootstrap (4000 resamples). "
                  "t_f and tracking are over completed trials, as in the paper.")  # fmt: skip
