@@ -44,10 +44,10 @@ case "$target" in
         --out "$OUT/bench_tune_gpu.json" ;;
   calibration)
     # The operator population fitted to the paper's feedback-off arm (two Sobol rounds of
-    # 48 x 64 and 24 x 128 missions), then the prediction: both arms of 1000 subjects of
+    # 32 x 96 and 16 x 192 missions), then the prediction: both arms of 1000 subjects of
     # the calibrated scenario, nothing refitted (float32, as the GPU benchmarks).
-    run 330 python3 -m experiments.calibrate_operators --config configs/mission.yaml --design 48 --subjects 64 \
-        --refine 24 --refine-subjects 128 --chunk 3072 --lanes 1536 --set precision=float32 \
+    run 330 python3 -m experiments.calibrate_operators --config configs/mission.yaml --design 32 --subjects 96 \
+        --refine 16 --refine-subjects 192 --chunk 3072 --lanes 1536 --set precision=float32 \
         --out /tmp/cal --scenario-out "$OUT/mission_calibrated.yaml"
     cp /tmp/cal/calibration.json /tmp/cal/design.csv "$OUT/"
     run 230 python3 -m cooptele study "$OUT/mission_calibrated.yaml" --subjects 1000 --chunk 2000 --lanes 1000 \
