@@ -14,6 +14,7 @@ from cooptele.batch import calibrate as cal
 from cooptele.batch import study_sweep
 from cooptele.batch.spec import feedback_off
 from cooptele.config import ConfigError, load_config
+from cooptele.sim import mission as ms
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "configs" / "mission.yaml"
@@ -32,6 +33,9 @@ def test_the_feedback_off_arm_switches_the_information_forces_and_keeps_the_spri
     assert only.feedback.obstacle.enabled and not only.feedback.tracking.enabled
     with pytest.raises(ConfigError, match="--off nope: each term must be one of centring, obstacle, tracking"):
         feedback_off(("nope",))
+    # `cooptele mission --no-feedback` flies the same arm
+    fbp = ms.information_off(load_config(MISSION).feedback.to_params())
+    assert float(fbp.w_centring) == 1.0 and float(fbp.w_obstacle) == 0.0 and float(fbp.w_tracking) == 0.0
 
 
 def test_a_candidate_moves_the_means_keeps_each_spread_and_the_route_ratios():

@@ -34,7 +34,8 @@ def mission(
     config: Annotated[Path, typer.Argument(help="scenario YAML, e.g. configs/paper.yaml")],
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("runs/mission"),
     overrides: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=VALUE override, repeatable")] = None,
-    feedback: Annotated[bool, typer.Option("--feedback/--no-feedback", help="haptic feedback on the master")] = True,
+    feedback: Annotated[bool, typer.Option("--feedback/--no-feedback", help="haptic feedback on the master (off: the "
+                                           "obstacle and tracking forces; the centring spring stays)")] = True,
     seed: Annotated[Optional[int], typer.Option(min=0, help="draw the subject, its noise, the contact offsets and the plant's random effects from this seed; default: the mean subject, the config's contacts.offsets (nominal when absent), noise key 0, plant.seed")] = None,
     time_limit: Annotated[Optional[float], typer.Option(min=0.01, max=3600, help="s, mission time limit (default: flight.duration)")] = None,
     chunk: Annotated[float, typer.Option(min=0.01, max=600, help="s of simulated time per progress update")] = 5.0,
@@ -51,7 +52,7 @@ def mission(
     from cooptele.sim import cohort as ch
 
     if not feedback:
-        mp = mp.replace(feedback=ms.feedback_off(mp.feedback))
+        mp = mp.replace(feedback=ms.information_off(mp.feedback))
     if seed is None:
         subject = op.mean_subject(cfg.operator.to_params(mp.env))
         subject = jax.tree.map(lambda x: x.astype(mp.object_radii.dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, subject)

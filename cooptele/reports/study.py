@@ -180,7 +180,7 @@ def table_markdown(summary: dict, command: str, info: dict) -> str:
 
 def study_rows(results: pd.DataFrame) -> list[dict]:
     """One row per (subject, arm) from a study sweep's ``results.parquet``: grid point 0 is
-    the scenario's own feedback ("on"), point 1 every term off ("off"); the draw index is
+    the scenario's own feedback ("on"), point 1 the feedback-off arm ("off": the information forces off by default); the draw index is
     the subject, so both arms of a subject share its operator, noise and contact offsets."""
     rows = []
     for d in results.to_dict("records"):

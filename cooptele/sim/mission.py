@@ -118,6 +118,13 @@ def feedback_off(fbp: fb.FeedbackParams) -> fb.FeedbackParams:
     return fbp.replace(w_centring=z, w_obstacle=z, w_tracking=z)
 
 
+def information_off(fbp: fb.FeedbackParams) -> fb.FeedbackParams:
+    """The study's feedback-off arm: the obstacle (24)-(25) and tracking (26) forces off,
+    the device's centring spring (22) kept (docs/modeling.md, "The study's arms")."""
+    z = jnp.zeros_like(fbp.w_obstacle)
+    return fbp.replace(w_obstacle=z, w_tracking=z)
+
+
 def mission_axes(mp: MissionParams, feedback: bool = True):
     """``in_axes`` for ``mp`` with only its feedback params batched (or nothing)."""
     return MissionParams(
