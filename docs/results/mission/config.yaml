@@ -192,10 +192,10 @@ operator:
     low: 0.03
     high: 0.3
   percept_noise:
-    mean: 0.002
-    std: 0.001
+    mean: 0.01
+    std: 0.004
     low: 0.0
-    high: 0.006
+    high: 0.025
   depth_factor:
     mean: 3.0
     std: 0.5
@@ -227,10 +227,10 @@ operator:
     low: 0.0
     high: 0.15
   cruise_speed:
-    mean: 0.5
-    std: 0.08
+    mean: 0.6
+    std: 0.1
     low: 0.3
-    high: 0.75
+    high: 0.9
   lookahead:
     mean: 0.6
     std: 0.15
@@ -262,15 +262,30 @@ operator:
     low: 1.0
     high: 8.0
   reach:
-    mean: 0.055
-    std: 0.006
-    low: 0.04
-    high: 0.07
+    mean: 0.075
+    std: 0.005
+    low: 0.06
+    high: 0.08
+  spring_k:
+    mean: 55.0
+    std: 10.0
+    low: 0.0
+    high: 90.0
+  spring_reach:
+    mean: 0.04
+    std: 0.008
+    low: 0.01
+    high: 0.08
+  force_slow:
+    mean: 3.0
+    std: 1.0
+    low: 1.0
+    high: 6.0
   margin:
-    mean: 1.0
-    std: 0.15
-    low: 0.7
-    high: 1.5
+    mean: 0.9
+    std: 0.25
+    low: 0.45
+    high: 1.6
   routes:
     over: 0.25
     left: 0.15
