@@ -81,3 +81,25 @@ def test_mission_writes_the_haptic_side_too(tmp_path):
     traj = np.load(out / "trajectory.npz")
     assert traj["h_x_m"].shape == (50, 3) and traj["p"].shape == (50, 3)
     assert len(list(out.glob("*.png"))) >= 5
+
+
+def test_one_sample_commands_fly_on_the_cpu_unless_told():
+    """fly/mission --platform auto pick the CPU before JAX's backends start; a user's
+    JAX_PLATFORMS and --platform gpu leave JAX's own choice alone (one fresh process, whose
+    backends never start)."""
+    import os
+    import subprocess
+    import sys
+
+    code = """
+import os, jax
+from cooptele.cli.common import Platform, choose_platform
+for arg, env in (("auto", None), ("cpu", None), ("gpu", None), ("auto", "cuda,cpu")):
+    jax.config.update("jax_platforms", None)
+    os.environ.pop("JAX_PLATFORMS", None) if env is None else os.environ.update(JAX_PLATFORMS=env)
+    choose_platform(Platform(arg))
+    print(jax.config.jax_platforms)
+"""
+    env = {k: v for k, v in os.environ.items() if k != "JAX_PLATFORMS"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["cpu", "cpu", "None", "None"], out.stdout

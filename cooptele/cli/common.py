@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from enum import Enum
 from pathlib import Path
 
 import typer
@@ -45,3 +47,29 @@ def progress():
     """A progress bar on stderr with elapsed time and ETA."""
     return Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
                     TimeElapsedColumn(), TimeRemainingColumn(), console=err, transient=False)
+
+
+class Platform(str, Enum):
+    auto = "auto"
+    cpu = "cpu"
+    gpu = "gpu"
+
+
+PLATFORM_HELP = ("where the one sample flies: auto = the CPU (one sample is launch bound: 18 us per "
+                 "sample-step on 2 CPU cores against 135 on an H100, docs/performance.md) unless "
+                 "JAX_PLATFORMS says otherwise; gpu = JAX's default accelerator")
+
+
+def choose_platform(platform: Platform) -> None:
+    """Put a one-sample command (``fly``, ``mission``) on the CPU unless asked otherwise:
+    a single flight is thousands of small dependent steps, each a kernel launch on a GPU.
+    Takes effect only before JAX's backends start (it does in the CLI); ``JAX_PLATFORMS``
+    set by the user wins over ``auto``."""
+    import jax
+    from jax._src import xla_bridge
+
+    if platform == Platform.gpu or xla_bridge.backends_are_initialized():
+        return
+    if platform == Platform.auto and os.environ.get("JAX_PLATFORMS"):
+        return
+    jax.config.update("jax_platforms", "cpu")

@@ -14,7 +14,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from cooptele.cli.common import err, load, prepare_out, progress
+from cooptele.cli.common import PLATFORM_HELP, Platform, choose_platform, err, load, prepare_out, progress
 
 
 class Offsets(str, Enum):
@@ -31,9 +31,11 @@ def fly(
     seed: Annotated[int, typer.Option(min=0, help="PRNG seed for --offsets random (the plant's random effects: plant.seed)")] = 0,
     chunk: Annotated[float, typer.Option(min=0.01, max=600, help="s of simulated time per progress update")] = 4.0,
     figures: Annotated[bool, typer.Option(help="write the figures")] = True,
+    platform: Annotated[Platform, typer.Option(help=PLATFORM_HELP)] = Platform.auto,
 ) -> None:
     """Fly one sample of a scenario and write trajectory, metrics and figures."""
     cfg = load(config, overrides)
+    choose_platform(platform)
     import jax
 
     jax.config.update("jax_enable_x64", cfg.precision == "float64")

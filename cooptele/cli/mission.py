@@ -13,12 +13,13 @@ from typing import Annotated, Optional
 import numpy as np
 import typer
 
-from cooptele.cli.common import err, fail, load, prepare_out, progress
+from cooptele.cli.common import PLATFORM_HELP, Platform, choose_platform, err, fail, load, prepare_out, progress
 from cooptele.errors import ConfigError
 
 
-def _setup(config: Path, overrides, time_limit):
+def _setup(config: Path, overrides, time_limit, platform=Platform.auto):
     cfg = load(config, overrides)
+    choose_platform(platform)
     import jax
 
     jax.config.update("jax_enable_x64", cfg.precision == "float64")
@@ -40,9 +41,10 @@ def mission(
     time_limit: Annotated[Optional[float], typer.Option(min=0.01, max=3600, help="s, mission time limit (default: flight.duration)")] = None,
     chunk: Annotated[float, typer.Option(min=0.01, max=600, help="s of simulated time per progress update")] = 5.0,
     figures: Annotated[bool, typer.Option(help="write the figures")] = True,
+    platform: Annotated[Platform, typer.Option(help=PLATFORM_HELP)] = Platform.auto,
 ) -> None:
     """Fly the teleoperated mission with one surrogate operator."""
-    cfg, s, mp = _setup(config, overrides, time_limit)
+    cfg, s, mp = _setup(config, overrides, time_limit, platform)
     import jax
     import jax.numpy as jnp
 
