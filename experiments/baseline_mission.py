@@ -35,6 +35,7 @@ from experiments import baseline_numpy as bl
 TOOL_ROD_RADIUS = 0.008  # cooptele.sim.mission
 TOOL_SPHERES = 4
 HOLD_RADIUS = 0.1  # cooptele.master.operator._HOLD_RADIUS
+FELT_TAU = 0.1  # cooptele.master.operator._FELT_TAU
 
 TIMED_OUT, COMPLETED, COLLIDED, DIVERGED = 0, 1, 2, 3  # cooptele.sim.metrics.Outcome
 
@@ -108,6 +109,12 @@ def safe_norm0(x):
 
 def clip_norm(f, limit):
     return f * (limit / max(safe_norm0(f), limit))
+
+
+def soft_clip(v, r):
+    """cooptele.master.operator.soft_clip: the norm through r tanh(|v|/r)."""
+    n = safe_norm0(v)
+    return v * (r * np.tanh(n / r) / max(n, 1e-12))
 
 
 def _logsumexp(x):
@@ -267,12 +274,18 @@ class Operator:
         self.segment = 0
         self.speed_int = np.zeros(3)
         self.hand = np.zeros(3)
+        self.felt = np.zeros(3)
         self.noise = noise_ticks
         wp = subj.waypoints
         self._a, self._b = wp[:-1], wp[1:]
         self._ab = self._b - self._a
         self._len = safe_norm0(self._ab)
         self._cum = np.concatenate([[0.0], np.cumsum(self._len)])
+
+    def _spring_model(self, x):
+        n = safe_norm0(x)
+        r = self.p.spring_reach
+        return -self.p.spring_k * (x if n <= r else x * (r / max(n, r)))
 
     def _carrot(self, p):
         a, ab = self._a, self._ab
@@ -325,18 +338,23 @@ class Operator:
         d_target = safe_norm0(P.waypoints[-1] - p_hat)
         speed = min(P.cruise_speed * d_target / P.slow_radius, P.cruise_speed)
         speed = max(speed, P.min_speed * min(d_target / HOLD_RADIUS, 1.0))
+        speed = speed / (1.0 + safe_norm0(self.felt) / P.force_slow)
         v_want = speed * heading
         c = 1.0 / P.gain_belief
         speed_int = self.speed_int * np.exp(-dt / P.speed_leak)
         if seen:
             speed_int = speed_int + dt * P.speed_gain * c * (v_want - v_hat)
         speed_int = clip_norm(speed_int, P.reach)
-        target = clip_norm(c * v_want + speed_int, P.reach)
+        target = soft_clip(c * v_want + speed_int, P.reach)
+        target = target - self._spring_model(target) / P.k_arm
         # arm
         hand = self.hand + (dt / P.tau_muscle) * (target - self.hand)
         am = np.exp(-dt / P.motor_tau)
         motor = am * self.motor + P.motor_noise * np.sqrt(1.0 - am * am) * xi_m
-        f_h = P.k_arm * (hand - x_m) - P.b_arm * v_m + motor
+        f_arm = P.k_arm * (hand - x_m) - P.b_arm * v_m
+        f_h = f_arm + motor
+        unexpected = -f_arm - self._spring_model(x_m)
+        self.felt = self.felt + (dt / FELT_TAU) * (unexpected - self.felt)
         self.percept_err, self.motor, self.p_hat, self.v_hat = err, motor, p_hat, v_hat
         self.speed_int, self.hand = speed_int, hand
         return f_h

@@ -1,11 +1,11 @@
 """Fit the surrogate-operator population to the paper's feedback-off arm (Table I: t_f
 27.82 (3.92) s, tracking 0.172 (0.038) m, 2/10 collisions) by the method of simulated
-moments on the batch engine (:mod:`cooptele.batch.calibrate`): a Sobol design over the
-calibrated parameters, then a second design in a box around the first round's fit. The
+moments on the batch engine (:mod:`cooptele.batch.calibrate`): a coarse Sobol design over
+the calibrated parameters, then a fine one in a box around the coarse design's fit. The
 feedback-on arm is never flown here: it is predicted afterwards, with nothing refitted,
 by ``cooptele study`` on the calibrated scenario.
 
-Writes into ``--out``: ``design.csv`` (every candidate: round, parameters, moments,
+Writes into ``--out``: ``design.csv`` (every candidate: design, parameters, moments,
 distance), ``calibration.json`` (the target, the fit, the accepted set's ranges, the
 command and wall times) and the calibrated scenario ``--scenario-out`` (the base scenario
 with the fitted operator section), which ``mission``, ``study`` and ``sweep`` load.
@@ -35,7 +35,7 @@ from cooptele.config.load import parse_overrides, read_scenario
 from cooptele.fileio import atomic_write_text
 
 
-def fly_round(args, names, values, subjects, out: Path, seed: int) -> tuple[list[dict], float]:
+def fly_design(args, names, values, subjects, out: Path, seed: int) -> tuple[list[dict], float]:
     sw = cal.calibration_sweep(args.config, names, values, subjects, seed=seed, chunk=args.chunk, lanes=args.lanes,
                                time_limit=args.time_limit, overrides=parse_overrides(args.set))
     jax.config.update("jax_enable_x64", sw.base.precision == "float64")
@@ -48,9 +48,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default="configs/mission.yaml")
     ap.add_argument("--parameters", nargs="+", default=list(cal.PARAMETERS))
-    ap.add_argument("--design", type=int, default=64, help="candidates of the first round (a power of 2)")
-    ap.add_argument("--subjects", type=int, default=96, help="subjects per candidate, first round")
-    ap.add_argument("--refine", type=int, default=32, help="candidates of the second round (0: none)")
+    ap.add_argument("--design", type=int, default=64, help="candidates of the coarse design (a power of 2)")
+    ap.add_argument("--subjects", type=int, default=96, help="subjects per candidate of the coarse design")
+    ap.add_argument("--refine", type=int, default=32, help="candidates of the fine design (0: none)")
     ap.add_argument("--refine-subjects", type=int, default=192)
     ap.add_argument("--time-limit", type=float, default=None, help="s (default: the scenario's flight.duration)")
     ap.add_argument("--seed", type=int, default=0)
@@ -66,20 +66,20 @@ def main(argv=None):
     target = cal.Target.paper("off")
     rows, walls = [], {}
 
-    def score(round_, values, moments):
+    def score(design, values, moments):
         for i, (v, m) in enumerate(zip(values, moments)):
-            rows.append({"round": round_, "candidate": i, **dict(zip(names, map(float, v))), **m,
+            rows.append({"design": design, "candidate": i, **dict(zip(names, map(float, v))), **m,
                          "distance": cal.distance(m, target)})
 
     v1 = cal.design(names, a.design, a.seed)
-    m1, walls["round 1 s"] = fly_round(a, names, v1, a.subjects, out / "round1", a.seed)
-    score(1, v1, m1)
+    m1, walls["coarse s"] = fly_design(a, names, v1, a.subjects, out / "coarse", a.seed)
+    score("coarse", v1, m1)
     best = min((r for r in rows), key=lambda r: r["distance"])
     if a.refine:
         box = cal.refine_bounds(names, np.array([best[k] for k in names]))
         v2 = cal.design(names, a.refine, a.seed + 1, box)
-        m2, walls["round 2 s"] = fly_round(a, names, v2, a.refine_subjects, out / "round2", a.seed + 1)
-        score(2, v2, m2)
+        m2, walls["fine s"] = fly_design(a, names, v2, a.refine_subjects, out / "fine", a.seed + 1)
+        score("fine", v2, m2)
     df = pd.DataFrame(rows)
     atomic_write_text(out / "design.csv", df.to_csv(index=False))
     fit = df.loc[df["distance"].idxmin()]
@@ -106,7 +106,7 @@ def main(argv=None):
         "parameters": {k: list(cal.PARAMETERS[k][1:]) for k in names},
         "fit": {k: float(fit[k]) for k in names},
         "fit_moments": {k: float(fit[k]) for k in cal.MOMENTS + ("subjects", "completed")},
-        "fit_distance": float(fit["distance"]), "fit_round": int(fit["round"]),
+        "fit_distance": float(fit["distance"]), "fit_design": str(fit["design"]),
         "accept_threshold": cal.accept_threshold(), "accepted": int(len(accepted)), "candidates": int(len(df)),
         "accepted_ranges": {k: [float(accepted[k].min()), float(accepted[k].max())] if len(accepted) else None
                             for k in names},

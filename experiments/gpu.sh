@@ -43,7 +43,7 @@ case "$target" in
     run 250 python3 -m experiments.bench_tune --tune configs/tune/paper_offsets.yaml --batches 1024 --window 10 --repeats 2 \
         --out "$OUT/bench_tune_gpu.json" ;;
   calibration)
-    # The operator population fitted to the paper's feedback-off arm (two Sobol rounds of
+    # The operator population fitted to the paper's feedback-off arm (coarse and fine Sobol designs of
     # 32 x 96 and 16 x 192 missions), then the prediction: both arms of 1000 subjects of
     # the calibrated scenario, nothing refitted (float32, as the GPU benchmarks).
     run 330 python3 -m experiments.calibrate_operators --config configs/mission.yaml --design 32 --subjects 96 \

@@ -22,3 +22,17 @@ import cooptele  # noqa: E402,F401  (turns the cache on)
 
 jax.config.update("jax_enable_x64", True)
 
+
+# Files of one long compile and few tests go to the workers first: pytest-xdist hands out
+# the files with the most tests first, which would leave these three to the end, one
+# worker flying them alone. None shares a compiled program with another file, so starting
+# them together compiles nothing twice. The rest keep xdist's order (most tests first).
+FIRST = ("test_tune_mission.py", "test_gradients.py", "test_tune.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    count = {}
+    for item in items:
+        count[item.path] = count.get(item.path, 0) + 1
+    first = {name: i for i, name in enumerate(FIRST)}
+    items.sort(key=lambda item: (first.get(item.path.name, len(first)), -count[item.path], str(item.path)))

@@ -103,7 +103,7 @@ def test_a_tiny_calibration_runs_end_to_end_and_its_scenario_loads(tmp_path):
                               "--out", str(out), "--scenario-out", str(scen)])
     rep = json.loads((out / "calibration.json").read_text())
     df = pd.read_csv(out / "design.csv")
-    assert len(df) == 4 and set(df["round"]) == {1, 2} and rep["candidates"] == 4
+    assert len(df) == 4 and set(df["design"]) == {"coarse", "fine"} and rep["candidates"] == 4
     best = df.loc[df["distance"].idxmin()]
     cfg = load_config(scen)
     assert math.isclose(cfg.operator.cruise_speed.mean, best["cruise_speed"], rel_tol=1e-12)

@@ -153,7 +153,12 @@ def _completion(out):
 
 @pytest.mark.slow
 def test_point_mass_mission_reaches_target_without_hitting_the_box():
-    subjects = _stack([op.mean_subject(POP, route=r) for r in range(3)])
+    # The route logic of each way around the box, at a 1.0 m margin and 0.2 % perception
+    # error (the population's margins and depth errors reach down to where the team
+    # touches the box, which is how subjects fail).
+    wide = OperatorConfig(margin={"mean": 1.0, "std": 0.15, "low": 0.7, "high": 1.5},
+                          percept_noise={"mean": 0.002, "std": 0.001, "low": 0.0, "high": 0.006}).to_params(ENV)
+    subjects = _stack([op.mean_subject(wide, route=r) for r in range(3)])
     keys = jax.random.split(jax.random.PRNGKey(3), 3)
 
     def mission(subj, key, fbp):
