@@ -230,7 +230,7 @@ def test_shipped_epsilon_grid_with_timeseries_equal_to_the_flight_log_downsample
 
 def test_mission_sweep_flies_the_operator_population_with_feedback_on_and_off(tmp_path):
     """mode: mission on the engine: per draw one subject and one set of offsets at every grid
-    point (feedback on / off); no force reaches the hand with feedback off; rows flag the outcome."""
+    point (feedback on / off: the study's arms, the centring spring in both); rows flag the outcome."""
     sw = load_sweep(ROOT / "configs/sweeps/mission_feedback_ci.yaml")
     res = run(sw, tmp_path / "m")
     assert len(res) == 4 and sw.n_points == 2
@@ -241,7 +241,8 @@ def test_mission_sweep_flies_the_operator_population_with_feedback_on_and_off(tm
     for col in ("operator.route", "operator.delay_s", "offset0_t_m", "offset2_z_m"):
         assert (on[col] == off[col]).all(), col  # common random numbers
     assert (on["operator.delay_s"].nunique() == 2) and np.all(on["operator.delay_s"] > 0.1)
-    assert np.all(on["mean_feedback_force_N"] > 0.1) and np.all(off["mean_feedback_force_N"] < 1e-9)
+    assert np.all(on["mean_feedback_force_N"] > 0.1) and np.all(off["mean_feedback_force_N"] > 0.1)  # the spring
+    assert np.any(on["mean_feedback_force_N"] != off["mean_feedback_force_N"])  # and the tracking force
     assert set(res["outcome"]) == {"TIMED_OUT"} and res["failed"].all()  # 0.5 s: nobody is there yet
     summ = pd.read_csv(tmp_path / "m" / "summary.csv")
     assert {"completed_rate", "collided_rate", "timed_out_rate", "t_f_s.mean"} <= set(summ.columns)

@@ -12,6 +12,6 @@ lanes: 2
 grid:
   feedback:
     - {centring: {enabled: true}, obstacle: {enabled: true}, tracking: {enabled: true}}
-    - {centring: {enabled: false}, obstacle: {enabled: false}, tracking: {enabled: false}}
+    - {centring: {enabled: true}, obstacle: {enabled: false}, tracking: {enabled: false}}  # off: the information forces
 random:
   contacts.offsets: {disc: 0.10}
