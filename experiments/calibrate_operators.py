@@ -31,7 +31,7 @@ import yaml
 
 from cooptele.batch import calibrate as cal
 from cooptele.batch import run
-from cooptele.config.load import parse_overrides, read_scenario
+from cooptele.config.load import ConfigError, parse_overrides, read_scenario, set_dotted
 from cooptele.fileio import atomic_write_text
 
 
@@ -90,11 +90,7 @@ def main(argv=None):
     raw["name"] = f"{raw.get('name', 'mission')}_calibrated"
     raw["operator"] = op
     for k, v in parse_overrides(a.set).items():
-        node = raw
-        *head, leaf = k.split(".")
-        for p in head:
-            node = node.setdefault(p, {})
-        node[leaf] = v
+        set_dotted(raw, k, v)
     command = "python -m experiments.calibrate_operators " + " ".join(shlex.quote(x) for x in (argv or sys.argv[1:]))
     scen = Path(a.scenario_out) if a.scenario_out else out / "mission_calibrated.yaml"
     header = (f"# The mission with its operator population fitted to the paper's feedback-off arm (Table I)\n"
@@ -119,4 +115,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except ConfigError as e:  # a bad parameter name or override: its one line, no traceback
+        sys.exit(f"error: {e}")

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from pydantic import ValidationError
 from scipy import stats
 from scipy.stats import qmc
 
@@ -149,7 +150,7 @@ def calibration_sweep(config: str | Path, names, values: np.ndarray, subjects: i
     path = Path(config)
     base_raw = read_scenario(path)
     base = validate(base_raw, overrides)
-    op = operator_section(path, overrides)
+    op = base.operator.model_dump(mode="json")
     cands = [candidate(op, names, v) for v in np.atleast_2d(values)]
     over = dict(overrides or {})
     if not feedback:
@@ -159,8 +160,8 @@ def calibration_sweep(config: str | Path, names, values: np.ndarray, subjects: i
             "grid": {"operator": cands}, "random": {"contacts.offsets": {"disc": base.contacts.offset_fraction}}}
     try:
         spec = SweepSpec.model_validate(body)
-    except Exception as err:  # pydantic's ValidationError: one line per mistake
-        raise ConfigError(_format(err) if hasattr(err, "errors") else str(err)) from None
+    except ValidationError as err:
+        raise ConfigError(_format(err)) from None
     return Sweep(spec, base_raw, None)
 
 
