@@ -14,6 +14,7 @@ from cooptele.batch import calibrate as cal
 from cooptele.batch import study_sweep
 from cooptele.batch.spec import feedback_off
 from cooptele.config import ConfigError, load_config
+from cooptele.reports import study
 from cooptele.sim import mission as ms
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -90,6 +91,30 @@ def test_moments_and_their_distance_to_the_papers_feedback_off_arm():
     assert 20 < cal.distance(far, t) < 30  # five standard errors of one moment: ~25
     assert cal.distance(dict(m, tracking_std=math.nan), t) == math.inf
     assert math.isclose(cal.accept_threshold(), 11.0705, rel_tol=1e-4)
+
+
+def test_the_ranges_a_ten_subject_study_would_report():
+    """Bootstrapped 10-subject studies of a known population: the ranges hold its values,
+    are as wide as ten subjects make them, and the same subjects fly both arms."""
+    rng = np.random.default_rng(1)
+    rows = []
+    for i in range(2000):
+        hit = rng.random() < 0.2
+        for arm, shift in (("on", -1.0), ("off", 0.0)):
+            rows.append({"subject": i, "feedback": arm, "outcome": "COLLIDED" if hit else "COMPLETED",
+                         "collided": hit, "completed": not hit, "t_f_s": 28.0 + shift + 4.0 * rng.standard_normal(),
+                         "tracking_performance_m": 0.17 + 0.04 * rng.standard_normal(), "diverged": False,
+                         "timed_out": False, "mean_hand_force_N": 2.0, "min_clearance_m": 0.3})
+    r = study.paper_size_intervals(rows, n_boot=2000)
+    assert r["subjects"] == 10 and r["studies"] == 2000
+    lo, hi = r["off"]["failure"]
+    assert lo == 0.0 and 0.4 <= hi <= 0.6  # binomial(10, 0.2): 0 to 5 collisions
+    lo, hi = r["off"]["t_f_mean"]
+    assert lo < 28.0 < hi and 4.0 < hi - lo < 8.0  # +-1.96 x 4/sqrt(8) around the mean
+    assert r["on"]["t_f_mean"][1] < r["off"]["t_f_mean"][1]  # the on arm's 1 s shift
+    assert r["on"]["failure"] == r["off"]["failure"]  # same subjects, same collisions in both arms
+    md = study.table_markdown(study.summarise(rows[:40]), "cmd", {})
+    assert "| t_f_mean | 26.88 |" in md and "| tracking_std | 0.038 |" in md  # the paper's own numbers beside
 
 
 @pytest.mark.slow  # a mission sweep's compile

@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 
 from cooptele.master.device import ProbeState, clip_norm, safe_norm
+from cooptele.master.feedback import sat
 from cooptele.scenario.collision import Environment, line_of_sight
 from cooptele.struct import pytree_dataclass, static_field
 
@@ -352,9 +353,7 @@ def soft_clip(v: jax.Array, r: jax.Array) -> jax.Array:
 def _spring_model(params: OperatorParams, x: jax.Array) -> jax.Array:
     """The force (3,) N the subject expects the centring spring to push back with at
     probe displacement ``x``: its internal model of (22)-(23), stiffness and saturation."""
-    n = safe_norm(x)
-    return -params.spring_k * jnp.where(n <= params.spring_reach, x,
-                                        x * (params.spring_reach / jnp.maximum(n, params.spring_reach)))
+    return -params.spring_k * sat(x, params.spring_reach)
 
 
 def _ou(x: jax.Array, tau: jax.Array, sigma: jax.Array, xi: jax.Array, dt: float) -> jax.Array:

@@ -162,9 +162,12 @@ def table_markdown(summary: dict, command: str, info: dict) -> str:
                   f"(95 % ranges over {small['studies']} such studies, both arms by the same subjects):", "",
                   "| quantity | paper, on | 10-subject range, on | paper, off | 10-subject range, off |",
                   "| --- | --- | --- | --- | --- |"]
-        paper_cols = {"failure": ("0.10", "0.20"), "t_f_mean": ("26.88", "27.82"), "t_f_std": ("5.21", "3.92"),
-                      "tracking_mean": ("0.134", "0.172"), "tracking_std": ("0.038", "0.038")}
-        for key, (p_on, p_off) in paper_cols.items():
+        def paper(arm, key):
+            p = PAPER[arm]
+            return p["failure"] if key == "failure" else p[key.rsplit("_", 1)[0]][key.endswith("_std")]
+
+        for key in ("failure", "t_f_mean", "t_f_std", "tracking_mean", "tracking_std"):
+            p_on, p_off = (f"{paper(arm, key):g}" for arm in ("on", "off"))
             nd = 2 if key.startswith(("t_f", "failure")) else 4
             rng_on, rng_off = (small[arm][key] for arm in ("on", "off"))
             lines.append(f"| {key} | {p_on} | [{_fmt(rng_on[0], nd)}, {_fmt(rng_on[1], nd)}] "
