@@ -22,7 +22,6 @@ import platform
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from cooptele.fileio import write_json
@@ -56,11 +55,8 @@ def main(argv=None):
         theta = p.space.theta0()
         draws = p.shard(p.draws(tune.spec.train.seed, np.arange(b), tune.offsets["train"]), b)
         ep, carry = p.start(theta, draws)
-        if a.no_warmup:  # compile only
-            k0 = jnp.asarray(0, jnp.int32)
-            th = jnp.asarray(theta, p.dtype)
-            for name in ("grad", "forward"):
-                p.executable(name, th, ep, carry, k0, p.world)
+        if a.no_warmup:
+            p.compile_windows(theta, ep, carry)
         else:
             jax.block_until_ready(p.grad(theta, ep, carry, 0))
             jax.block_until_ready(p.forward(theta, ep, carry, 0))

@@ -185,10 +185,17 @@ class Problem:
         """(Episode, Carry) batched, at t = 0 with the gains of ``theta``."""
         return self._call("start", jnp.asarray(theta, self.dtype), draws, self.world)
 
+    def _window_args(self, theta, ep, carry, window: int):
+        return jnp.asarray(theta, self.dtype), ep, carry, jnp.asarray(window * self.W, jnp.int32), self.world
+
+    def compile_windows(self, theta, ep, carry) -> None:
+        """Compile the forward and gradient windows for these shapes without running them."""
+        for name in ("forward", "grad"):
+            self.executable(name, *self._window_args(theta, ep, carry, 0))
+
     def forward(self, theta, ep, carry, window: int):
         """Window ``window`` without gradient: (J, carry at its end, {term: batch mean}, J per sample)."""
-        k0 = jnp.asarray(window * self.W, jnp.int32)
-        return self._call("forward", jnp.asarray(theta, self.dtype), ep, carry, k0, self.world)
+        return self._call("forward", *self._window_args(theta, ep, carry, window))
 
     def reach(self, theta, ep, carry, window: int):
         """The carry at the start of window ``window`` (windows before it flown, no gradient)."""
@@ -198,8 +205,7 @@ class Problem:
 
     def grad(self, theta, ep, carry, window: int):
         """((J, ({term: mean}, J per sample)), dJ/dtheta) of window ``window``."""
-        k0 = jnp.asarray(window * self.W, jnp.int32)
-        return self._call("grad", jnp.asarray(theta, self.dtype), ep, carry, k0, self.world)
+        return self._call("grad", *self._window_args(theta, ep, carry, window))
 
     # -- validation flights -----------------------------------------------------------------
     def _flight_one(self, params, mp, world, d: Draws):
