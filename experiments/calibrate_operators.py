@@ -1,7 +1,11 @@
 """Fit the surrogate-operator population to the paper's feedback-off arm (Table I: t_f
 27.82 (3.92) s, tracking 0.172 (0.038) m, 2/10 collisions) by the method of simulated
 moments on the batch engine (:mod:`cooptele.batch.calibrate`): a coarse Sobol design over
-the calibrated parameters, then a fine one in a box around the coarse design's fit. The
+the calibrated parameters, then a fine one in boxes around the coarse design's
+``--refine-around`` best candidates (a multi-start: the distance is noisy and the paper's
+ten subjects constrain some moments weakly, so its valleys are long and narrow), both
+flown by the same subjects (common random numbers: the fine design's first ``--subjects``
+draws are the coarse design's, so their distances differ by the candidates only). The
 feedback-on arm is never flown here: it is predicted afterwards, with nothing refitted,
 by ``cooptele study`` on the calibrated scenario.
 
@@ -52,6 +56,7 @@ def main(argv=None):
     ap.add_argument("--subjects", type=int, default=96, help="subjects per candidate of the coarse design")
     ap.add_argument("--refine", type=int, default=32, help="candidates of the fine design (0: none)")
     ap.add_argument("--refine-subjects", type=int, default=192)
+    ap.add_argument("--refine-around", type=int, default=1, help="coarse candidates the fine design refines around")
     ap.add_argument("--time-limit", type=float, default=None, help="s (default: the scenario's flight.duration)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=2048)
@@ -74,22 +79,23 @@ def main(argv=None):
     v1 = cal.design(names, a.design, a.seed)
     m1, walls["coarse s"] = fly_design(a, names, v1, a.subjects, out / "coarse", a.seed)
     score("coarse", v1, m1)
-    best = min((r for r in rows), key=lambda r: r["distance"])
     if a.refine:
-        box = cal.refine_bounds(names, np.array([best[k] for k in names]))
-        v2 = cal.design(names, a.refine, a.seed + 1, box)
-        m2, walls["fine s"] = fly_design(a, names, v2, a.refine_subjects, out / "fine", a.seed + 1)
+        starts = sorted(rows, key=lambda r: r["distance"])[:max(1, min(a.refine_around, a.refine))]
+        per = np.diff(np.linspace(0, a.refine, len(starts) + 1).round().astype(int))
+        v2 = np.concatenate([cal.design(names, int(n), a.seed + 1 + i,
+                                        cal.refine_bounds(names, np.array([b[k] for k in names])))
+                             for i, (b, n) in enumerate(zip(starts, per))])
+        m2, walls["fine s"] = fly_design(a, names, v2, a.refine_subjects, out / "fine", a.seed)
         score("fine", v2, m2)
     df = pd.DataFrame(rows)
     atomic_write_text(out / "design.csv", df.to_csv(index=False))
     fit = df.loc[df["distance"].idxmin()]
     accepted = df[df["distance"] <= cal.accept_threshold()]
-    op = cal.candidate(cal.operator_section(a.config, parse_overrides(a.set)), names, [fit[k] for k in names])
+    fitted = cal.case(cal.scenario_section(a.config, parse_overrides(a.set)), names, [fit[k] for k in names])
 
     raw = read_scenario(Path(a.config))
     raw["name"] = f"{raw.get('name', 'mission')}_calibrated"
-    raw["operator"] = op
-    for k, v in parse_overrides(a.set).items():
+    for k, v in {**parse_overrides(a.set), **fitted}.items():
         set_dotted(raw, k, v)
     command = "python -m experiments.calibrate_operators " + " ".join(shlex.quote(x) for x in (argv or sys.argv[1:]))
     scen = Path(a.scenario_out) if a.scenario_out else out / "mission_calibrated.yaml"

@@ -5,7 +5,9 @@
 #   bash experiments/gpu.sh closed-loop   # the scripted closed loop, batches 1 to 65536, with MuJoCo C + NumPy
 #   bash experiments/gpu.sh mission       # the 30 s teleoperated mission at 10,000 samples, with MuJoCo C + NumPy
 #   bash experiments/gpu.sh tune          # one tuning step (gradient through the closed loop), batch 1024, 10 s window
-#   bash experiments/gpu.sh calibration   # operators fitted to the feedback-off arm, then the calibrated study
+#   bash experiments/gpu.sh calibration   # operators fitted to the feedback-off arm (about 8 min cold)
+#   bash experiments/gpu.sh prediction    # the committed calibrated scenario's study, both arms
+#   bash experiments/gpu.sh speed         # cooptele sweep against the benchmark at 10,000 missions, cold and warm
 #   bash experiments/gpu.sh tune-files    # cooptele tune on paper_offsets.yaml and mission.yaml, end to end;
 #                                         # resumes from .gpu/tune_runs.tgz (carry .gpu) and writes it to $OUT
 #
@@ -18,7 +20,7 @@ if [ "$#" -gt 1 ]; then
   for t in "$@"; do bash "$0" "$t"; done
   exit 0
 fi
-target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration}
+target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration|prediction|speed}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 { [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \
@@ -43,16 +45,34 @@ case "$target" in
     run 250 python3 -m experiments.bench_tune --tune configs/tune/paper_offsets.yaml --batches 1024 --window 10 --repeats 2 \
         --out "$OUT/bench_tune_gpu.json" ;;
   calibration)
-    # The operator population fitted to the paper's feedback-off arm (coarse and fine Sobol designs of
-    # 32 x 96 and 16 x 192 missions), then the prediction: both arms of 1000 subjects of
-    # the calibrated scenario, nothing refitted (float32, as the GPU benchmarks).
-    run 330 python3 -m experiments.calibrate_operators --config configs/mission.yaml --design 32 --subjects 96 \
-        --refine 16 --refine-subjects 192 --chunk 3072 --lanes 1536 --set precision=float32 \
+    # The operator population and the slave's bandwidth fitted to the paper's feedback-off arm: a
+    # coarse Sobol design of 128 candidates x 64 subjects, a fine one of 64 x 128 around its fit, the
+    # same subjects (float32, as the GPU benchmarks; one compiled program of 8192 lanes). Cold on an
+    # H100 it takes about 8 min; a call cut short resumes from /tmp/cal while the machine is warm.
+    # Commit $OUT/mission_calibrated.yaml as configs/mission_calibrated.yaml, then run `prediction`.
+    run 560 python3 -m experiments.calibrate_operators --config configs/mission.yaml --design 128 --subjects 64 \
+        --refine 64 --refine-subjects 128 --chunk 8192 --lanes 8192 --set precision=float32 \
         --out /tmp/cal --scenario-out "$OUT/mission_calibrated.yaml"
-    cp /tmp/cal/calibration.json /tmp/cal/design.csv "$OUT/"
-    run 230 python3 -m cooptele study "$OUT/mission_calibrated.yaml" --subjects 1000 --chunk 2000 --lanes 1000 \
+    cp /tmp/cal/calibration.json /tmp/cal/design.csv "$OUT/" ;;
+  prediction)
+    # The committed calibrated scenario's study, nothing refitted: both arms of 4096 subjects (3 min).
+    run 400 python3 -m cooptele study configs/mission_calibrated.yaml --subjects 4096 --chunk 8192 --lanes 8192 \
         --out /tmp/study
     cp /tmp/study/table.md /tmp/study/table.json /tmp/study/subjects.csv /tmp/study/study.png "$OUT/" ;;
+  speed)
+    # The CLI against the benchmark at 10,000 missions (30 s, float32, feedback on, ipm, every plant
+    # effect on): the benchmark, then the sweep cold (empty compilation cache) and warm.
+    export COOPTELE_CACHE_DIR=/tmp/cc_speed
+    rm -rf "$COOPTELE_CACHE_DIR"
+    run 150 python3 -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml --precision float32 \
+        --plant realistic --batches 10000 --duration 30 --repeats 1 --no-baseline --out "$OUT/bench_mission_10k.json"
+    rm -rf "$COOPTELE_CACHE_DIR"
+    sed 's/^samples: .*/samples: 10000/; s/^chunk: .*/chunk: 10000/; s/^lanes: .*/lanes: 10000/' \
+        configs/sweeps/mission_100k.yaml > configs/sweeps/mission_10k_gpu.yaml
+    for t in cold warm; do
+      s0=$SECONDS; run 200 python3 -m cooptele sweep configs/sweeps/mission_10k_gpu.yaml --out "/tmp/s10k_$t" | tail -4
+      echo "sweep 10k $t: $((SECONDS - s0)) s wall" | tee -a "$OUT/sweep_times.txt"
+    done ;;
   tune-files)
     # Each tune run checkpoints; a call cut short by its limit is continued by the next one
     # (the runs' folders travel as one archive: copy $OUT/tune_runs.tgz to .gpu/, carry .gpu).

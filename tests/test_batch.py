@@ -142,6 +142,19 @@ def test_a_sweep_flies_its_configs_offsets_unless_it_draws_them(tmp_path):
         assert np.all(off != np.asarray(given)) and np.all(np.linalg.norm(off, axis=1) <= 0.03)
 
 
+def test_cases_are_listed_points_crossed_with_the_grid(tmp_path):
+    """Each case sets its keys together (a mapping merges into its section); the grid's
+    axes cross the cases; every axis is a column of the points."""
+    cases = [{"gains.kd": [3.0] * 6, "operator": {"cruise_speed": {"mean": 0.4}}},
+             {"gains.kd": [5.0] * 6, "operator": {"cruise_speed": {"mean": 0.7}}}]
+    sw = load_sweep(_write(tmp_path, {"cases": cases, "grid": {"gains.epsilon": [0.5, 2.0]}}))
+    assert sw.axes == ["gains.kd", "operator", "gains.epsilon"] and sw.n_points == 4
+    got = [(c.gains.kd[0], c.operator.cruise_speed.mean, c.gains.epsilon) for c in sw.configs]
+    assert got == [(3.0, 0.4, 0.5), (3.0, 0.4, 2.0), (5.0, 0.7, 0.5), (5.0, 0.7, 2.0)]
+    base = load_sweep(_write(tmp_path, {})).configs[0]
+    assert sw.configs[0].operator.cruise_speed.std == base.operator.cruise_speed.std  # merged, not replaced
+
+
 @pytest.mark.parametrize(
     "body, message",
     [
@@ -162,6 +175,10 @@ def test_a_sweep_flies_its_configs_offsets_unless_it_draws_them(tmp_path):
         ({"mode": "mission", "timeseries": {"every": 5}}, "timeseries: not available in mode: mission"),
         ({"mode": "teleop"}, "mode: Input should be 'reference' or 'mission'"),
         ({"grid": {"gains.epsilon": [{"a": 1}]}}, "grid.gains.epsilon: a mapping value needs a config section"),
+        ({"cases": [{"gains.epsilon": 1.0}, {"gains.kp": [1] * 6}]}, "cases: every case must set the same keys"),
+        ({"cases": [{"gains.epsilon": 1.0}], "grid": {"gains.epsilon": [2.0]}}, "cases: gains.epsilon is also a grid"),
+        ({"cases": [{"gains.epsilonn": 1.0}]}, "cases.gains.epsilonn: unknown parameter path"),
+        ({"cases": [{}]}, "cases: a case must set at least one key"),
     ],
 )
 def test_bad_sweep_input_refused_with_one_clear_line(tmp_path, body, message):
@@ -302,7 +319,7 @@ def test_lanes_too_wide_for_the_device_refused_before_compute(tmp_path, monkeypa
 
 def test_shipped_full_size_sweeps_validate():
     assert load_sweep(ROOT / "configs/sweeps/mission_feedback.yaml").total == 2 * 1000
-    for name, total in (("offsets_mc", 4096), ("epsilon", 6 * 256), ("kp_kd", 9 * 128)):
+    for name, total in (("offsets_mc", 4096), ("epsilon", 6 * 256), ("kp_kd", 9 * 128), ("mission_100k", 100_000)):
         assert load_sweep(ROOT / f"configs/sweeps/{name}.yaml").total == total
 
 

@@ -58,6 +58,21 @@ def test_a_candidate_moves_the_means_keeps_each_spread_and_the_route_ratios():
         cal.check_names(["speed"])
 
 
+def test_the_slave_bandwidth_scales_the_translational_loop_and_keeps_its_damping():
+    sec = cal.scenario_section(MISSION)
+    kp, kd = sec["gains"]["kp"], sec["gains"]["kd"]
+    pt = cal.case(sec, ["cruise_speed", "slave_bandwidth"], [0.6, 0.5])
+    assert pt["gains.kp"] == [k * 0.25 for k in kp[:3]] + kp[3:] and pt["gains.kd"] == [k * 0.5 for k in kd[:3]] + kd[3:]
+    for i in range(3):  # natural frequency x 0.5, damping ratio kd / (2 sqrt(kp)) unchanged
+        assert math.isclose(math.sqrt(pt["gains.kp"][i]), 0.5 * math.sqrt(kp[i]))
+        assert math.isclose(pt["gains.kd"][i] / math.sqrt(pt["gains.kp"][i]), kd[i] / math.sqrt(kp[i]))
+    assert pt["operator"]["cruise_speed"]["mean"] == 0.6
+    assert set(cal.case(sec, ["cruise_speed"], [0.6])) == {"operator"}  # gains untouched unless calibrated
+    sw = cal.calibration_sweep(MISSION, ["slave_bandwidth", "margin"], np.array([[0.5, 0.5], [1.0, 1.3]]), 2)
+    assert [list(c.gains.kp) for c in sw.configs] == [[k * 0.25 for k in kp[:3]] + kp[3:], kp]
+    assert [c.operator.margin.mean for c in sw.configs] == [0.5, 1.3]
+
+
 def test_the_design_fills_its_box_and_refining_stays_inside_the_range():
     names = ["cruise_speed", "delay_ms"]
     v = cal.design(names, 64, seed=0)
@@ -122,7 +137,7 @@ def test_a_tiny_calibration_runs_end_to_end_and_its_scenario_loads(tmp_path):
     from experiments import calibrate_operators
 
     out, scen = tmp_path / "cal", tmp_path / "calibrated.yaml"
-    calibrate_operators.main(["--config", str(MISSION), "--parameters", "cruise_speed", "margin", "--design", "2",
+    calibrate_operators.main(["--config", str(MISSION), "--parameters", "cruise_speed", "slave_bandwidth", "--design", "2",
                               "--subjects", "2", "--refine", "2", "--refine-subjects", "2", "--time-limit", "0.3",
                               "--chunk", "4", "--lanes", "2", "--set", "allocation.solver=closed_form",
                               "--out", str(out), "--scenario-out", str(scen)])
@@ -132,6 +147,8 @@ def test_a_tiny_calibration_runs_end_to_end_and_its_scenario_loads(tmp_path):
     best = df.loc[df["distance"].idxmin()]
     cfg = load_config(scen)
     assert math.isclose(cfg.operator.cruise_speed.mean, best["cruise_speed"], rel_tol=1e-12)
-    assert math.isclose(cfg.operator.margin.mean, best["margin"], rel_tol=1e-12)
+    base = load_config(MISSION)
+    assert math.isclose(cfg.gains.kp[0], base.gains.kp[0] * best["slave_bandwidth"] ** 2, rel_tol=1e-12)
+    assert cfg.gains.kp[3] == base.gains.kp[3]
     assert cfg.allocation.solver == "closed_form"
     assert np.all(df["subjects"] == 2)

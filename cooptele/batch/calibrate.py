@@ -3,8 +3,12 @@ simulated moments on a space-filling design flown by the batch engine.
 
 A candidate population is the scenario's ``operator`` section with the means of a few of
 its spreads (and the route probabilities) replaced; each spread keeps its coefficient of
-variation, and its truncation bounds widen to hold the new mean. One sweep flies every
-candidate of a design (a grid axis ``operator`` whose values are the candidates) over the
+variation, and its truncation bounds widen to hold the new mean. A candidate may also set
+the bandwidth of the slave's translational pose loop (the paper publishes no K_P, K_D,
+and that loop, not the operator, sets how far the object lags the reference): a scale s
+of the scenario's gains, K_P x s^2 and K_D x s on x, y, z, so the loop's natural
+frequency scales by s and its damping ratio is kept. One sweep flies every candidate of a
+design (the sweep's ``cases``: one operator section and gains each) over the
 same subjects' draws (common random numbers: draw j is the same subject noise, contact
 offsets and standard-normal deviates at every candidate) with the study arm's feedback.
 Each candidate's Table I moments (failure rate, mean and standard deviation of t_f and
@@ -34,7 +38,8 @@ from cooptele.reports.study import PAPER, study_rows
 
 # What a candidate may change: name -> (what it sets, lower bound, upper bound). A
 # ``operator.X`` entry sets the mean of the spread X; ``route.right`` the probability of
-# the camera-side route (the other two share the rest in their configured ratio).
+# the camera-side route (the other two share the rest in their configured ratio);
+# ``gains.bandwidth`` the scale of the slave's translational pose loop (``scaled_gains``).
 PARAMETERS = {
     "cruise_speed": ("operator.cruise_speed", 0.25, 0.9),
     "margin": ("operator.margin", 0.45, 1.4),
@@ -43,6 +48,7 @@ PARAMETERS = {
     "hidden_drift": ("operator.hidden_drift", 0.0, 0.15),
     "motor_noise": ("operator.motor_noise", 0.0, 1.5),
     "route_right": ("route.right", 0.2, 0.9),
+    "slave_bandwidth": ("gains.bandwidth", 0.4, 1.2),
 }
 MOMENTS = ("failure", "t_f_mean", "t_f_std", "tracking_mean", "tracking_std")
 
@@ -111,11 +117,14 @@ def refine_bounds(names, best: np.ndarray, fraction: float = 0.25) -> dict[str, 
 
 
 def candidate(operator: dict, names, values) -> dict:
-    """The ``operator`` section (a mapping, as in the YAML) with the candidate's values."""
+    """The ``operator`` section (a mapping, as in the YAML) with the candidate's values of
+    the operator's parameters (the others are left to :func:`case`)."""
     op = {k: dict(v) if isinstance(v, dict) else v for k, v in operator.items()}
     for name, value in zip(names, values):
         what = PARAMETERS[name][0]
         value = float(value)
+        if not what.startswith(("operator.", "route.")):
+            continue
         if what == "route.right":
             r = dict(op["routes"])
             rest = r["over"] + r["left"]
@@ -134,6 +143,30 @@ def candidate(operator: dict, names, values) -> dict:
     return op
 
 
+def scaled_gains(gains: dict, bandwidth: float) -> dict[str, list[float]]:
+    """``gains.kp`` and ``gains.kd`` with the translational loop's bandwidth scaled by
+    ``bandwidth`` (K_P x s^2, K_D x s on x, y, z; the rotational entries kept)."""
+    s = float(bandwidth)
+    kp, kd = list(map(float, gains["kp"])), list(map(float, gains["kd"]))
+    return {"gains.kp": [k * s * s for k in kp[:3]] + kp[3:], "gains.kd": [k * s for k in kd[:3]] + kd[3:]}
+
+
+def case(section: dict, names, values) -> dict[str, Any]:
+    """One grid point of a calibration sweep (config path -> value): the candidate's
+    operator section and, when the slave's bandwidth is calibrated, its gains. ``section``
+    is the scenario with defaults filled in (:func:`scenario_section`)."""
+    out: dict[str, Any] = {"operator": candidate(section["operator"], names, values)}
+    for name, value in zip(names, values):
+        if PARAMETERS[name][0] == "gains.bandwidth":
+            out.update(scaled_gains(section["gains"], value))
+    return out
+
+
+def scenario_section(config: str | Path, overrides: dict[str, Any] | None = None) -> dict:
+    """The scenario, defaults filled in, as plain YAML-like data."""
+    return validate(read_scenario(Path(config)), overrides).model_dump(mode="json")
+
+
 def operator_section(config: str | Path, overrides: dict[str, Any] | None = None) -> dict:
     """The scenario's operator section, defaults filled in, as plain YAML-like data."""
     cfg = validate(read_scenario(Path(config)), overrides)
@@ -150,14 +183,14 @@ def calibration_sweep(config: str | Path, names, values: np.ndarray, subjects: i
     path = Path(config)
     base_raw = read_scenario(path)
     base = validate(base_raw, overrides)
-    op = base.operator.model_dump(mode="json")
-    cands = [candidate(op, names, v) for v in np.atleast_2d(values)]
+    section = base.model_dump(mode="json")
+    cases = [case(section, names, v) for v in np.atleast_2d(values)]
     over = dict(overrides or {})
     if not feedback:
         over.update({f"feedback.{term}.enabled": False for term in feedback_off(tuple(off))})
     body = {"base": str(path.resolve()), "overrides": over, "samples": subjects, "seed": seed, "chunk": chunk,
             "lanes": lanes, "name": "calibration", "mode": "mission", "time_limit": time_limit,
-            "grid": {"operator": cands}, "random": {"contacts.offsets": {"disc": base.contacts.offset_fraction}}}
+            "cases": cases, "random": {"contacts.offsets": {"disc": base.contacts.offset_fraction}}}
     try:
         spec = SweepSpec.model_validate(body)
     except ValidationError as err:
@@ -210,6 +243,6 @@ def accept_threshold(level: float = 0.95) -> float:
     return float(stats.chi2.ppf(level, len(MOMENTS)))
 
 
-__all__ = ["MOMENTS", "PARAMETERS", "Target", "accept_threshold", "calibration_sweep", "candidate", "check_names",
-           "design", "distance", "moments_of", "operator_section", "point_moments", "refine_bounds",
-           "standard_errors"]
+__all__ = ["MOMENTS", "PARAMETERS", "Target", "accept_threshold", "calibration_sweep", "candidate", "case",
+           "check_names", "design", "distance", "moments_of", "operator_section", "point_moments", "refine_bounds",
+           "scaled_gains", "scenario_section", "standard_errors"]

@@ -10,6 +10,9 @@ seed: 0
 grid:                          # cartesian product of these axes
   gains.epsilon: [0.1, 1.0, 10.0]          # any config key: values replace it
   gains.kp: {scale: [0.5, 1.0, 2.0]}       # or scale a number / vector
+cases:                         # optional: points listed one by one (several keys set together),
+  - {gains.kd: [6, 6, 6, 10, 10, 10], operator: {cruise_speed: {mean: 0.5}}}   # crossed with the grid
+  - {gains.kd: [3, 3, 3, 10, 10, 10], operator: {cruise_speed: {mean: 0.7}}}
 mode: reference                # or mission: the teleoperated mission, one surrogate operator per
                                # sample from the scenario's population (time_limit: s)
 random:                        # drawn per sample, deterministically from (seed, sample index)
@@ -140,6 +143,8 @@ class SweepSpec(_Strict):
     samples: int = Field(gt=0, le=10_000_000, description="samples per grid point")
     seed: int = Field(0, ge=0)
     grid: dict[str, list[Any] | Scale] = {}
+    cases: list[dict[str, Any]] = Field([], description="grid points listed one by one, each a mapping of "
+                                        "config path to value (as a grid axis value), crossed with the grid")
     random: dict[str, Distribution] = {}
     chunk: int = Field(1024, gt=0, le=1_048_576, description="samples per stored chunk and device call")
     lanes: int = Field(64, gt=0, le=1_048_576, description="compiled vmap width: results are bitwise "
@@ -171,6 +176,19 @@ class SweepSpec(_Strict):
                 raise ValueError(f"{k}: empty axis (give at least one value)")
         return grid
 
+    @model_validator(mode="after")
+    def _same_case_keys(self):
+        keys = [tuple(c) for c in self.cases]
+        if any(not k for k in keys):
+            raise ValueError("cases: a case must set at least one key")
+        if len(set(keys)) > 1:
+            raise ValueError("cases: every case must set the same keys (in the same order), "
+                             f"got {list(keys[0])} and {next(list(k) for k in keys if k != keys[0])}")
+        both = [k for k in (keys[0] if keys else ()) if k in self.grid]
+        if both:
+            raise ValueError(f"cases: {both[0]} is also a grid axis")
+        return self
+
 
 class Sweep:
     """A validated sweep: the spec, its base config and the grid's configs."""
@@ -180,7 +198,7 @@ class Sweep:
         self.path = path
         self.base_raw = base_raw
         self.base = validate(base_raw, spec.overrides)
-        self.axes = list(spec.grid)
+        self.axes = list(spec.cases[0] if spec.cases else ()) + list(spec.grid)
         self.points = self._grid_points()
         self.configs = [self._point_config(p) for p in self.points]
         statics = {self._statics(c) for c in self.configs}
@@ -203,7 +221,7 @@ class Sweep:
                 cfg.object.shape, cfg.flight.duration, cfg.precision, len(cfg.environment.boxes))
 
     def _grid_points(self) -> list[dict[str, Any]]:
-        points = [{}]
+        points = [dict(c) for c in self.spec.cases] or [{}]
         for key, axis in self.spec.grid.items():
             vals = [{"scale": s} for s in axis.scale] if isinstance(axis, Scale) else list(axis)
             points = [{**p, key: v} for p in points for v in vals]
@@ -296,6 +314,9 @@ def load_sweep(path: str | Path, chunk: int | None = None, lanes: int | None = N
     for key in spec.grid:
         if _known_path(json.loads(validate(base_raw).model_dump_json()), [key]) is not None:
             raise ConfigError(f"grid.{key}: unknown parameter path in the scenario")
+    for key in spec.cases[0] if spec.cases else ():
+        if _known_path(json.loads(validate(base_raw).model_dump_json()), [key]) is not None:
+            raise ConfigError(f"cases.{key}: unknown parameter path in the scenario")
     return Sweep(spec, base_raw, path)
 
 
