@@ -1,9 +1,9 @@
 # The mission with its operator population fitted to the paper's feedback-off arm (Table I)
 # by the method of simulated moments (experiments/calibrate_operators.py):
-#   python -m experiments.calibrate_operators --config configs/mission.yaml --design 16 --subjects 16 --refine 8 --refine-subjects 32 --chunk 256 --lanes 16 --out docs/results/table1/calibration --scenario-out configs/mission_calibrated.yaml
-# Fitted: cruise_speed = 0.7037, margin = 1.044, delay_ms = 263.3, percept_noise = 0.01796, hidden_drift = 0.05236, motor_noise = 1.092, route_right = 0.2317 (distance 49.4).
+#   python -m experiments.calibrate_operators --config configs/mission.yaml --design 128 --subjects 64 --refine 64 --refine-subjects 128 --chunk 8192 --lanes 8192 --set precision=float32 --out /tmp/cal --scenario-out /root/out/mission_calibrated.yaml
+# Fitted: cruise_speed = 0.8548, margin = 0.7786, delay_ms = 200.6, percept_noise = 0.006016, hidden_drift = 0.1262, motor_noise = 0.5258, route_right = 0.6347, slave_bandwidth = 0.6765 (distance 24.6).
 name: mission_calibrated
-precision: float64
+precision: float32
 object:
   shape: cylinder
   size:
@@ -40,19 +40,19 @@ contacts:
     fragility: 60.0
 gains:
   kp:
-  - 9
-  - 9
-  - 9
-  - 25
-  - 25
-  - 25
+  - 4.1192966000613485
+  - 4.1192966000613485
+  - 4.1192966000613485
+  - 25.0
+  - 25.0
+  - 25.0
   kd:
-  - 6
-  - 6
-  - 6
-  - 10
-  - 10
-  - 10
+  - 4.059210070967675
+  - 4.059210070967675
+  - 4.059210070967675
+  - 10.0
+  - 10.0
+  - 10.0
   epsilon: 1.0
   k_r:
   - 3.0
@@ -149,8 +149,8 @@ environment:
   - 2.0
 operator:
   delay_ms:
-    mean: 263.25418112799525
-    std: 52.65083622559905
+    mean: 200.5764326825738
+    std: 40.11528653651476
     low: 120.0
     high: 350.0
   k_arm:
@@ -169,18 +169,18 @@ operator:
     low: 0.03
     high: 0.12
   motor_noise:
-    mean: 1.0919252573512495
-    std: 0.3639750857837499
+    mean: 0.5258445544168353
+    std: 0.17528151813894513
     low: 0.0
-    high: 1.0919252573512495
+    high: 0.8
   motor_tau:
     mean: 0.1
     std: 0.03
     low: 0.03
     high: 0.3
   percept_noise:
-    mean: 0.017955413740128278
-    std: 0.007182165496051312
+    mean: 0.006015897626057267
+    std: 0.002406359050422907
     low: 0.0
     high: 0.025
   depth_factor:
@@ -209,13 +209,13 @@ operator:
     low: 0.1
     high: 2.0
   hidden_drift:
-    mean: 0.05236478908918798
-    std: 0.02094591563567519
+    mean: 0.12619378357194364
+    std: 0.05047751342877745
     low: 0.0
     high: 0.15
   cruise_speed:
-    mean: 0.703679833561182
-    std: 0.11727997226019701
+    mean: 0.8547891789115966
+    std: 0.14246486315193277
     low: 0.3
     high: 0.9
   lookahead:
@@ -269,12 +269,12 @@ operator:
     low: 1.0
     high: 6.0
   margin:
-    mean: 1.04417969789356
-    std: 0.29004991608154446
+    mean: 0.7786125337705017
+    std: 0.21628125938069492
     low: 0.45
     high: 1.6
   routes:
-    over: 0.48018663760740304
-    left: 0.2881119825644418
-    right: 0.23170137982815506
+    over: 0.22829133918276054
+    left: 0.1369748035096563
+    right: 0.6347338573075831
   buffer_len: 512
