@@ -74,6 +74,13 @@ def _first(stacked):
     return jax.tree.map(lambda x: x[0], stacked)
 
 
+def _pick(stacked, axes, point):
+    """Grid point ``point``'s leaves: a leaf that differs between points gathered by the
+    (per-sample) index, a shared one taken once, so it stays unbatched under vmap and the
+    compiled loop computes what depends on it once per batch, not per sample."""
+    return jax.tree.map(lambda x, a: x[0] if a is None else x[point], stacked, axes)
+
+
 @dataclasses.dataclass
 class Engine:
     sweep: Sweep
@@ -89,6 +96,7 @@ class Engine:
         # leaves shared by every point are passed once; varying ones per sample
         self.model_shared = jax.tree.map(lambda x, a: x[0] if a is None else x, models, self.model_axes)
         self.params = _stack([s.params for s in setups])
+        self.params_axes = _varies(self.params)
         self.ref_p = jnp.stack([s.ref_p for s in setups])
         self.ref_v = jnp.stack([s.ref_v for s in setups])
         # a sample's contact offsets: drawn when the sweep has random.contacts.offsets, else its
@@ -101,6 +109,7 @@ class Engine:
             self.mission = _stack(mps)
             cast = lambda t: jax.tree.map(lambda x: jnp.asarray(x, self.dtype) if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else jnp.asarray(x), t)  # noqa: E731
             self.population = _stack([cast(c.operator.to_params(mp.env)) for c, mp in zip(self.sweep.configs, mps)])
+            self.mission_axes, self.population_axes = _varies(self.mission), _varies(self.population)
         self.mesh = Mesh(np.asarray(self.devices), ("batch",))
         self._fn = jax.jit(self._chunk)
         self._compiled = {}  # padded chunk length -> compiled call (memory checked once per shape)
@@ -123,7 +132,7 @@ class Engine:
 
     def _inputs(self, point, j):
         key = jax.random.fold_in(jax.random.key(self.sweep.spec.seed), j)
-        params = jax.tree.map(lambda x: x[point], self.params)
+        params = _pick(self.params, self.params_axes, point)
         offsets = self.base_offsets[point]
         drawn = {}
         for a, (path, dist) in enumerate(sorted(self.sweep.spec.random.items())):
@@ -142,8 +151,8 @@ class Engine:
 
     def _operator(self, point, j):
         """Mission mode: the point's mission, and the subject and operator noise of draw j."""
-        mp = jax.tree.map(lambda x: x[point], self.mission)
-        pop = jax.tree.map(lambda x: x[point], self.population)
+        mp = _pick(self.mission, self.mission_axes, point)
+        pop = _pick(self.population, self.population_axes, point)
         subject, noise = operator_draw(self.sweep.spec.seed, j, pop, self.dtype)
         return mp, subject, noise
 
