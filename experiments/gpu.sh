@@ -28,7 +28,10 @@ mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1 JAX_PLATFORMS=cuda XLA_PYTHON_CLIENT_PREALLOCATE=false
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu_$target.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$OUT/gpu_$target.txt"
-run() { local t=$1; shift; echo "== $*"; timeout "$t" "$@" 2>&1 | tail -60; echo "rc=${PIPESTATUS[0]}"; }
+# Each command's whole output also goes to $OUT/log_TARGET.txt, so a call cut short by its limit
+# still says how far it got.
+run() { local t=$1; shift; echo "== $*"; timeout "$t" "$@" 2>&1 | tr '\r' '\n' | tee -a "$OUT/log_$target.txt" | tail -60
+        echo "rc=${PIPESTATUS[0]}"; }
 case "$target" in
   allocation)
     run 240 python3 -m experiments.bench_allocation --precision f32 --batches 8192 65536 --repeats 3 --interleave \
