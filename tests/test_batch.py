@@ -146,7 +146,7 @@ def test_cases_are_listed_points_crossed_with_the_grid(tmp_path):
     """Each case sets its keys together (a mapping merges into its section); the grid's
     axes cross the cases; every axis is a column of the points."""
     cases = [{"gains.kd": [3.0] * 6, "operator": {"cruise_speed": {"mean": 0.4}}},
-             {"gains.kd": [5.0] * 6, "operator": {"cruise_speed": {"mean": 0.7}}}]
+             {"operator": {"cruise_speed": {"mean": 0.7}}, "gains.kd": [5.0] * 6}]  # keys in any order
     sw = load_sweep(_write(tmp_path, {"cases": cases, "grid": {"gains.epsilon": [0.5, 2.0]}}))
     assert sw.axes == ["gains.kd", "operator", "gains.epsilon"] and sw.n_points == 4
     got = [(c.gains.kd[0], c.operator.cruise_speed.mean, c.gains.epsilon) for c in sw.configs]

@@ -40,7 +40,7 @@ def test_the_feedback_off_arm_switches_the_information_forces_and_keeps_the_spri
 
 
 def test_a_candidate_moves_the_means_keeps_each_spread_and_the_route_ratios():
-    op = cal.operator_section(MISSION)
+    op = cal.scenario_section(MISSION)["operator"]
     new = cal.candidate(op, ["cruise_speed", "margin", "route_right", "percept_noise"], [0.8, 0.5, 0.3, 0.02])
     cs = new["cruise_speed"]
     assert cs["mean"] == 0.8 and math.isclose(cs["std"] / cs["mean"], op["cruise_speed"]["std"] / op["cruise_speed"]["mean"])

@@ -167,12 +167,6 @@ def scenario_section(config: str | Path, overrides: dict[str, Any] | None = None
     return validate(read_scenario(Path(config)), overrides).model_dump(mode="json")
 
 
-def operator_section(config: str | Path, overrides: dict[str, Any] | None = None) -> dict:
-    """The scenario's operator section, defaults filled in, as plain YAML-like data."""
-    cfg = validate(read_scenario(Path(config)), overrides)
-    return cfg.operator.model_dump(mode="json")
-
-
 def calibration_sweep(config: str | Path, names, values: np.ndarray, subjects: int, *, seed: int = 0,
                       chunk: int = 256, lanes: int = 16, time_limit: float | None = None,
                       overrides: dict[str, Any] | None = None, off=INFORMATION_TERMS,
@@ -244,5 +238,5 @@ def accept_threshold(level: float = 0.95) -> float:
 
 
 __all__ = ["MOMENTS", "PARAMETERS", "Target", "accept_threshold", "calibration_sweep", "candidate", "case",
-           "check_names", "design", "distance", "moments_of", "operator_section", "point_moments", "refine_bounds",
+           "check_names", "design", "distance", "moments_of", "point_moments", "refine_bounds",
            "scaled_gains", "scenario_section", "standard_errors"]

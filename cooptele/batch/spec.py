@@ -178,13 +178,13 @@ class SweepSpec(_Strict):
 
     @model_validator(mode="after")
     def _same_case_keys(self):
-        keys = [tuple(c) for c in self.cases]
+        keys = [set(c) for c in self.cases]
         if any(not k for k in keys):
             raise ValueError("cases: a case must set at least one key")
-        if len(set(keys)) > 1:
-            raise ValueError("cases: every case must set the same keys (in the same order), "
-                             f"got {list(keys[0])} and {next(list(k) for k in keys if k != keys[0])}")
-        both = [k for k in (keys[0] if keys else ()) if k in self.grid]
+        other = next((k for k in keys if k != keys[0]), None)
+        if other is not None:
+            raise ValueError(f"cases: every case must set the same keys, got {sorted(keys[0])} and {sorted(other)}")
+        both = [k for k in (self.cases[0] if self.cases else ()) if k in self.grid]
         if both:
             raise ValueError(f"cases: {both[0]} is also a grid axis")
         return self
