@@ -138,12 +138,18 @@ def test_a_tiny_calibration_runs_end_to_end_and_its_scenario_loads(tmp_path):
 
     out, scen = tmp_path / "cal", tmp_path / "calibrated.yaml"
     calibrate_operators.main(["--config", str(MISSION), "--parameters", "cruise_speed", "slave_bandwidth", "--design", "2",
-                              "--subjects", "2", "--refine", "2", "--refine-subjects", "2", "--time-limit", "0.3",
+                              "--subjects", "2", "--refine", "2", "--refine-subjects", "2", "--refine-around", "2", "--time-limit", "0.3",
                               "--chunk", "4", "--lanes", "2", "--set", "allocation.solver=closed_form",
                               "--out", str(out), "--scenario-out", str(scen)])
     rep = json.loads((out / "calibration.json").read_text())
     df = pd.read_csv(out / "design.csv")
     assert len(df) == 4 and set(df["design"]) == {"coarse", "fine"} and rep["candidates"] == 4
+    names = ["cruise_speed", "slave_bandwidth"]
+    starts = df[df["design"] == "coarse"].sort_values("distance", kind="stable")  # the fit's order
+    fine = df[df["design"] == "fine"]
+    for (_, start), (_, row) in zip(starts.iterrows(), fine.iterrows()):  # --refine-around 2: one around each
+        box = cal.refine_bounds(names, start[names].to_numpy(float))
+        assert all(box[k][0] <= row[k] <= box[k][1] for k in names)
     best = df.loc[df["distance"].idxmin()]
     cfg = load_config(scen)
     assert math.isclose(cfg.operator.cruise_speed.mean, best["cruise_speed"], rel_tol=1e-12)
