@@ -207,12 +207,13 @@ def _backtrack(it, new, ok, lay, factors):
     return lax.cond(jnp.any(~ok & ~it.done), retry, lambda c: c, (new, ok))
 
 
-def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, early_exit=False):
+def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, early_exit=False, exit_when_done=False):
     """n_iter steps in lax.scan; a lane freezes (jnp.where) once converged.
 
     With kappa: Newton steps towards the relaxed point, no convergence test.
-    early_exit: a while_loop that also stops once every lane is done (for
-    compacted buffers, outside vmap; same per-lane arithmetic)."""
+    exit_when_done: a while_loop that stops once every lane is done (same per-lane
+    arithmetic). early_exit: that, and a stalled lane stops (for compacted buffers and
+    loops that nothing follows)."""
 
     dense = not isinstance(core.G, _BlockedG)
     if kappa is None and pallas_qp.supported(settings, lay):
@@ -250,7 +251,7 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
                 new = _stop_if_stalled(new, ~it.done & ~ok & ~loose)
         return new
 
-    if early_exit and kappa is None:
+    if (early_exit or exit_when_done) and kappa is None:
         _, it = lax.while_loop(lambda c: (c[0] < n_iter) & ~jnp.all(c[1].done), lambda c: (c[0] + 1, body(c[1])), (0, it))
     else:
         it, _ = lax.scan(lambda c, _: (body(c), None), it, None, length=n_iter)

@@ -22,7 +22,7 @@ from cooptele.solver.cones import (
     _soft_rows,
 )
 from cooptele.solver.elimination import Elimination, _eliminate
-from cooptele.solver.ipm import _amax, _Core, _Iterate, _run
+from cooptele.solver.ipm import _amax, _converged, _Core, _Iterate, _residuals, _run
 from cooptele.solver.lanes import (
     _WIDE_LANES,
     _BlockedG,
@@ -63,24 +63,30 @@ def _on_lanes(fn, const, state, need, capacity, const_lanes_first=None):
     lanes on its leading axis, gathered likewise and passed as (const_sub, its_sub)."""
     L = need.shape[0]
     n = jnp.sum(need.astype(jnp.int32))
-    order = jnp.argsort(~need, stable=True).astype(jnp.int32)  # needed lanes first, in lane order
     rounds_max = -(-L // capacity)
-    order = jnp.concatenate([order, jnp.full(rounds_max * capacity - L, L, jnp.int32)])
     slot = jnp.arange(capacity, dtype=jnp.int32)
 
-    def one_round(r, st):
-        idx = lax.dynamic_slice(order, (r * capacity,), (capacity,))
-        active = r * capacity + slot < n
-        src = jnp.minimum(idx, L - 1)
-        take = lambda t: jax.tree.map(lambda a: jnp.take(a, src, axis=-1), t)  # noqa: E731
-        c = take(const)
-        if const_lanes_first is not None:
-            c = (c, jax.tree.map(lambda a: jnp.take(a, src, axis=0), const_lanes_first))
-        new = fn(c, take(st), active)
-        dst = jnp.where(active, idx, L)  # inactive slots are dropped
-        return jax.tree.map(lambda a, b: a.at[..., dst].set(b, mode="drop"), st, new)
+    def rounds(st):
+        order = jnp.argsort(~need, stable=True).astype(jnp.int32)  # needed lanes first, in lane order
+        order = jnp.concatenate([order, jnp.full(rounds_max * capacity - L, L, jnp.int32)])
 
-    return lax.fori_loop(0, (n + capacity - 1) // capacity, one_round, state)
+        def one_round(r, st):
+            idx = lax.dynamic_slice(order, (r * capacity,), (capacity,))
+            active = r * capacity + slot < n
+            src = jnp.minimum(idx, L - 1)
+            take = lambda t: jax.tree.map(lambda a: jnp.take(a, src, axis=-1), t)  # noqa: E731
+            c = take(const)
+            if const_lanes_first is not None:
+                c = (c, jax.tree.map(lambda a: jnp.take(a, src, axis=0), const_lanes_first))
+            new = fn(c, take(st), active)
+            dst = jnp.where(active, idx, L)  # inactive slots are dropped
+            return jax.tree.map(lambda a, b: a.at[..., dst].set(b, mode="drop"), st, new)
+
+        return lax.fori_loop(0, (n + capacity - 1) // capacity, one_round, st)
+
+    # Behind a cond, so that the sort costs nothing where no lane needs fn (the common case of
+    # the elastic phase; under a further vmap the cond would become a select).
+    return lax.cond(n > 0, rounds, lambda st: st, state)
 
 
 def _start(a, s, z):
@@ -106,6 +112,26 @@ def _warm_start(core, a0, lay, margin):
     t = margin - jnp.min(_min_eig(s, lay), axis=0)
     s = jnp.where(t > 0, _shift_identity(s, t, lay), s)
     return _start(a0, s, margin * _jordan_inv(s, lay))
+
+
+def _interior_optimum(core, it, lay, degree, settings):
+    """Lanes whose cones do not bind start solved.
+
+    The reduced problem's unconstrained minimiser a* = -P^-1 q is the optimum of the
+    program without its cones (for the allocation: the closed form (15)). Where it lies
+    at least ``warm_margin`` inside every cone it is the solution; such a lane starts
+    done at a*, with s = h - G a* and z = mu s^-1 (mu below what the gap test allows), and
+    passes the convergence test before it is marked done. Every other lane keeps ``it``."""
+    a = -_spd_solve(core.P, core.q)
+    s = core.h - _cmv(core.G, a)
+    inside = jnp.min(_min_eig(s, lay), axis=0) >= settings.warm_margin
+    s = jnp.where(inside, s, it.s)  # s^-1 stays finite on the other lanes
+    pobj = jnp.sum(a * (0.5 * _mv(core.P, a) + core.q), axis=0)
+    mu = 0.1 * settings.tol * (1.0 + jnp.abs(pobj)) / degree
+    cand = it.replace(a=a, s=s, z=mu * _jordan_inv(s, lay))
+    rx, rz, gap, terms = _residuals(core, cand)
+    ok = inside & _converged(core, cand, rx, rz, gap, terms, settings.tol, dual_tol=settings.dual_tol)
+    return jax.tree.map(lambda n, o: jnp.where(ok, n, o), cand.replace(done=ok | it.done), it)
 
 
 def _coords(N, v):
@@ -241,8 +267,11 @@ def _phase1(prog, elim, x0, lay, degree, settings, chunk=None, cap=0, prep=None)
             it = _warm_start(core, jnp.zeros_like(core.q), lay, settings.warm_margin)
         else:
             it = _warm_start(core, _coords(e.N, x - e.x_p), lay, settings.warm_margin)
-        # without buffers nothing follows: the loop ends once every lane is done
-        it, (rx, rz, gap) = _run(core, it, lay, degree, head_settings, k0, refine=settings.refine, early_exit=not cap)
+        it = _interior_optimum(core, it, lay, degree, settings)
+        # The loop ends once every lane is done; without buffers nothing follows, so a
+        # stalled lane stops too (with buffers it goes on in one).
+        it, (rx, rz, gap) = _run(core, it, lay, degree, head_settings, k0, refine=settings.refine, early_exit=not cap,
+                                 exit_when_done=True)
         return core, e, (it, _amax(rz), _amax(rx), gap)
 
     if chunk:
