@@ -266,6 +266,9 @@ def test_mission_sweep_flies_the_operator_population_with_feedback_on_and_off(tm
     assert list(summ["timed_out_rate"]) == [1.0, 1.0]
     mem = json.loads((tmp_path / "m" / "memory.json").read_text())
     assert mem["xla_bytes_per_device_call"] > 0 and mem["lanes"] == 2
+    tm = json.loads((tmp_path / "m" / "timing.json").read_text())  # where the time went
+    assert tm["samples"] == 4 and tm["compile_s"] > 0 and tm["run_s"] > 0
+    assert set(tm) >= {"setup_s", "lower_s", "fetch_s", "write_s"}
 
 
 def test_study_cli_tiny_and_resumable(tmp_path):

@@ -114,6 +114,9 @@ class Engine:
         self._fn = jax.jit(self._chunk)
         self._compiled = {}  # padded chunk length -> compiled call (memory checked once per shape)
         self.memory = {}
+        # where a run's time goes (s): JAX's trace and lowering, XLA's compile (or its load from
+        # the persistent cache), the device's run, the copy of the results to the host
+        self.timing = {"lower_s": 0.0, "compile_s": 0.0, "run_s": 0.0, "fetch_s": 0.0}
 
     def _disc(self, cfg):
         d = self.sweep.spec.random.get("contacts.offsets")
@@ -220,10 +223,21 @@ class Engine:
         point = jax.device_put(jnp.asarray(gp // s, jnp.int32), shard)
         j = jax.device_put(jnp.asarray(gp % s, jnp.int32), shard)
         fn = self._compiled.get(len(gp))
+        t = self.timing
         if fn is None:
-            fn = self._compiled[len(gp)] = self._fn.lower(point, j).compile()
+            t0 = time.perf_counter()
+            lowered = self._fn.lower(point, j)
+            t1 = time.perf_counter()
+            fn = self._compiled[len(gp)] = lowered.compile()
+            t["lower_s"] += t1 - t0
+            t["compile_s"] += time.perf_counter() - t1
             self._check_memory(fn)
-        out = jax.device_get(fn(point, j))
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(fn(point, j))
+        t1 = time.perf_counter()
+        out = jax.device_get(out)
+        t["run_s"] += t1 - t0
+        t["fetch_s"] += time.perf_counter() - t1
         return jax.tree.map(lambda x: np.asarray(x)[: len(g)], out)
 
     def _check_memory(self, compiled):
@@ -372,18 +386,30 @@ def run(sweep: Sweep, out: Path, *, process_index: int = 0, process_count: int =
     done = sum(len(g) for _, g in todo) - sum(len(g) for _, g in missing)
     if progress is not None:
         progress.start(total=sum(len(g) for _, g in todo), done=done)
+    setup_s = write_s = 0.0
     for i, g in missing:
         if engine is None:
+            t0 = time.perf_counter()
             engine = Engine(sweep, devices or jax.local_devices())
+            setup_s = time.perf_counter() - t0
         t0 = time.perf_counter()
         res = engine.run_chunk(g)
+        t1 = time.perf_counter()
         if sweep.spec.timeseries is not None:  # written first: the results chunk marks the chunk done
             store.write_chunk(out, i, series_frame(sweep, g, res[3], engine.setup0.t_control), "timeseries")
         store.write_chunk(out, i, frame(sweep, g, res))
+        write_s += time.perf_counter() - t1
         if progress is not None:
             progress.advance(len(g), time.perf_counter() - t0)
-    if engine is not None and engine.memory:
-        store.atomic_write_text(out / "memory.json", json.dumps(engine.memory, indent=2))
+    if engine is not None:
+        if engine.memory:
+            store.atomic_write_text(out / "memory.json", json.dumps(engine.memory, indent=2))
+        timing = {"setup_s": setup_s, **engine.timing, "write_s": write_s,
+                  "samples": sum(len(g) for _, g in missing), "process": process_index}
+        name = "timing.json" if process_count == 1 else f"timing_{process_index}.json"
+        store.atomic_write_text(out / name, json.dumps(timing, indent=2))
+        if progress is not None and hasattr(progress, "timing"):
+            progress.timing(timing)
     if process_index != 0:
         return None
     res = merge(sweep, out)

@@ -20,6 +20,7 @@ class SweepProgress:
         self.bar, self.name, self.task = bar, name, None
         self.resumed = self.computed = 0
         self.seconds = 0.0
+        self.split = None
 
     def start(self, total: int, done: int) -> None:
         self.resumed = done
@@ -31,12 +32,22 @@ class SweepProgress:
         self.seconds += seconds
         self.bar.update(self.task, advance=n, rate=f"{n / max(seconds, 1e-9):,.0f} samples/s")
 
+    def timing(self, t: dict) -> None:
+        """The engine's split of its time (timing.json), for the closing line."""
+        self.split = t
+
     def summary(self) -> str:
-        """One line: computed samples and their throughput (compile included), resumed ones."""
+        """One line: computed samples and their throughput (compile included) with the split
+        of that time, resumed ones."""
         parts = []
         if self.computed:
+            split = ""
+            if self.split:
+                t = self.split
+                split = (f": set-up {t['setup_s']:.1f} s, trace {t['lower_s']:.1f} s, compile {t['compile_s']:.1f} s, "
+                         f"run {t['run_s']:.1f} s, results {t['fetch_s'] + t['write_s']:.1f} s")
             parts.append(f"{self.computed} samples computed in {self.seconds:.1f} s "
-                         f"({self.computed / max(self.seconds, 1e-9):,.1f} samples/s, compile included)")
+                         f"({self.computed / max(self.seconds, 1e-9):,.1f} samples/s, compile included{split})")
         if self.resumed:
             parts.append(f"{self.resumed} resumed from the chunks already written")
         return "; ".join(parts) or "nothing to compute"
