@@ -8,6 +8,9 @@
 #   bash experiments/gpu.sh calibration   # operators fitted to the feedback-off arm (about 8 min cold)
 #   bash experiments/gpu.sh prediction    # the committed calibrated scenario's study, both arms
 #   bash experiments/gpu.sh speed         # cooptele sweep against the benchmark at 10,000 missions, cold and warm
+#   bash experiments/gpu.sh speed-xla     # the benchmark under XLA's command-buffer settings (10,000 x 10 s)
+#   bash experiments/gpu.sh speed-100k    # cooptele sweep of 100,000 missions, cold and warm
+#   bash experiments/gpu.sh ipm-loop      # the constrained allocator against the closed form in the loop, batch 10,000
 #   bash experiments/gpu.sh tune-files    # cooptele tune on paper_offsets.yaml and mission.yaml, end to end;
 #                                         # resumes from .gpu/tune_runs.tgz (carry .gpu) and writes it to $OUT
 #
@@ -20,7 +23,7 @@ if [ "$#" -gt 1 ]; then
   for t in "$@"; do bash "$0" "$t"; done
   exit 0
 fi
-target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration|prediction|speed}
+target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration|prediction|speed|speed-xla|speed-100k|ipm-loop}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 { [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \
@@ -75,6 +78,32 @@ case "$target" in
     for t in cold warm; do
       s0=$SECONDS; run 200 python3 -m cooptele sweep configs/sweeps/mission_10k_gpu.yaml --out "/tmp/s10k_$t" | tail -4
       echo "sweep 10k $t: $((SECONDS - s0)) s wall" | tee -a "$OUT/sweep_times.txt"
+      cp "/tmp/s10k_$t/timing.json" "$OUT/timing_10k_$t.json"
+    done ;;
+  speed-xla)
+    # XLA's command buffers (CUDA graphs): the default set, with while loops and conditionals
+    # recorded too, and none; the 10,000-mission benchmark at 10 s under each.
+    for v in default while none; do
+      case $v in
+        default) f="" ;;
+        while) f="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" ;;
+        none) f="--xla_gpu_enable_command_buffer=" ;;
+      esac
+      XLA_FLAGS="$f" run 200 python3 -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml \
+          --precision float32 --plant realistic --batches 10000 --duration 10 --repeats 1 --no-baseline \
+          --out "$OUT/bench_mission_10k_10s_cb_$v.json"
+    done ;;
+  ipm-loop)
+    run 300 python3 -m experiments.bench_ipm_loop --batches 10000 --duration 2 --repeats 2 --precision float32 \
+        --out "$OUT/ipm_in_loop_gpu.json" ;;
+  speed-100k)
+    # The speed target: configs/sweeps/mission_100k.yaml cold (empty compilation cache), then warm.
+    export COOPTELE_CACHE_DIR=/tmp/cc_100k
+    rm -rf "$COOPTELE_CACHE_DIR"
+    for t in cold warm; do
+      s0=$SECONDS; run 290 python3 -m cooptele sweep configs/sweeps/mission_100k.yaml --out "/tmp/s100k_$t" | tail -4
+      echo "sweep 100k $t: $((SECONDS - s0)) s wall" | tee -a "$OUT/sweep_times_100k.txt"
+      cp "/tmp/s100k_$t/timing.json" "$OUT/timing_100k_$t.json"
     done ;;
   tune-files)
     # Each tune run checkpoints; a call cut short by its limit is continued by the next one
