@@ -61,13 +61,29 @@ def operator_draw(seed: int, j, pop, dtype):
     return subject, jax.random.key_data(jax.random.fold_in(k_op, 1))
 
 
+def _on_host(x):
+    return not jax.dtypes.issubdtype(jnp.asarray(x).dtype, jax.dtypes.prng_key)
+
+
 def _stack(trees):
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+    """The grid points' trees stacked leaf by leaf, on the host: one transfer per leaf, no
+    XLA program (an eager jnp.stack compiles one per leaf shape, seconds on a GPU)."""
+    def stack(*xs):
+        return jnp.asarray(np.stack([np.asarray(x) for x in xs])) if _on_host(xs[0]) else jnp.stack(xs)
+
+    return jax.tree.map(stack, *trees)
 
 
 def _varies(stacked):
-    """in_axes tree: 0 for leaves that differ between grid points, None otherwise."""
-    return jax.tree.map(lambda x: 0 if not bool(jnp.all(x == x[:1])) else None, stacked)
+    """in_axes tree: 0 for leaves that differ between grid points, None otherwise (compared
+    on the host)."""
+    def varies(x):
+        if not _on_host(x):
+            return 0 if not bool(jnp.all(x == x[:1])) else None
+        h = np.asarray(x)
+        return None if np.array_equal(h, np.broadcast_to(h[:1], h.shape), equal_nan=True) else 0
+
+    return jax.tree.map(varies, stacked)
 
 
 def _first(stacked):

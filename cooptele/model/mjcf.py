@@ -14,12 +14,16 @@ not enforced by the engine. Obstacles are handled geometrically elsewhere.
 
 from __future__ import annotations
 
+import jax
 import mujoco
 import numpy as np
 
 from cooptele import so3
 from cooptele.model import shapes
 from cooptele.model.geometry import Grasp
+
+# The XML's quaternions: one compiled program for all of them, not an eager op chain each.
+_mat_to_quat = jax.jit(so3.mat_to_quat)
 
 # Rotor k sits at angle k*90 deg on the '+' frame; spin signs give the drag moment sign.
 ROTOR_ANGLES = np.array([0.0, 0.5, 1.0, 1.5]) * np.pi
@@ -66,8 +70,8 @@ def build_mjcf(cfg, grasp: Grasp, grasp_nominal: Grasp | None = None) -> str:
     contacts = np.asarray(grasp.contact)
     bodies, actuators = [], []
     for i in range(v.count):
-        q_tool = np.asarray(so3.mat_to_quat(frames[i]))
-        q_mount = np.asarray(so3.mat_to_quat(frames_nom[i].T))
+        q_tool = np.asarray(_mat_to_quat(frames[i]))
+        q_mount = np.asarray(_mat_to_quat(frames_nom[i].T))
         rotors = []
         for k in range(4):
             a = ROTOR_ANGLES[k]
@@ -94,7 +98,7 @@ def build_mjcf(cfg, grasp: Grasp, grasp_nominal: Grasp | None = None) -> str:
             f"{arms}{''.join(rotors)}</body></body>"
         )
     p0 = np.asarray(cfg.initial.position)
-    q0 = np.asarray(so3.mat_to_quat(so3.rot_z(np.deg2rad(cfg.initial.yaw_deg))))
+    q0 = np.asarray(_mat_to_quat(so3.rot_z(np.deg2rad(cfg.initial.yaw_deg))))
     return f"""<mujoco model="cooptele_{cfg.name}">
   <compiler angle="radian"/>
   <default><geom contype="0" conaffinity="0"/></default>

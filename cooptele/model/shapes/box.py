@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -24,6 +26,8 @@ def inertia(m, size):
     return jnp.array([m * (b * b + c * c), m * (a * a + c * c), m * (a * a + b * b)]) / 12
 
 
+# one compiled program, not an eager op each (every sweep and mission builds a cover)
+@functools.partial(jax.jit, static_argnames=("n",))
 def cover_surface(half: jax.Array, n: int = 2) -> tuple[jax.Array, jax.Array]:
     """Cover of a box's surface (half extents ``half`` (3,), centred at the origin).
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -24,6 +26,8 @@ def _max_corner_distance(centre, corners):
     return jnp.max(jnp.sqrt(jnp.sum((corners - centre) ** 2, axis=-1)))
 
 
+# one compiled program, not an eager op each (every sweep and mission builds a cover)
+@functools.partial(jax.jit, static_argnames=("n_theta", "n_z", "n_r"))
 def cover_surface(
     radius: jax.Array, height: jax.Array, n_theta: int = 8, n_z: int = 3, n_r: int = 1
 ) -> tuple[jax.Array, jax.Array]:

@@ -16,6 +16,8 @@ def surface(size, azimuth, height):
     return p, p / rad
 
 
+# one compiled program, not an eager op each (every sweep and mission builds a cover)
+@jax.jit
 def cover_surface(radius: jax.Array) -> tuple[jax.Array, jax.Array]:
     """A sphere of ``radius`` covered exactly by itself: centres (1, 3), radii (1,)."""
     r = jnp.asarray(radius, dtype=float)
