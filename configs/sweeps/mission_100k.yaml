@@ -1,7 +1,7 @@
 # The speed target: 100,000 teleoperated missions of Sec. IV (30 s limit, feedback on,
 # the constrained allocator, every plant effect on: configs/mission.yaml as it is),
-# float32, 10 % contact offsets. `bash experiments/gpu.sh speed` runs it cold and warm
-# beside the benchmark of the same batch (docs/performance.md, "Speed targets").
+# float32, 10 % contact offsets. `bash experiments/gpu.sh speed-100k` runs it cold and warm
+# (docs/performance.md, "The command against the benchmark").
 name: mission_100k
 base: ../mission.yaml
 overrides: {precision: float32}
