@@ -100,7 +100,7 @@ def sweep(
     err.print(sweep_tables(summ, f"{sw.spec.name}: {sw.total} samples in {time.perf_counter() - t0:.1f} s",
                            sw.spec.mode), crop=False)
     extra = ", timeseries.parquet" if sw.spec.timeseries is not None else ""
-    err.print(f"wrote {out}/results.parquet{extra}, summary.csv, summary.json, versions.json, memory.json",
+    err.print(f"wrote {out}/results.parquet{extra}, summary.csv, summary.json, versions.json, memory.json, timing.json",
               highlight=False)
     err.print(report_hint(out), highlight=False)
 
