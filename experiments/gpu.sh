@@ -10,6 +10,7 @@
 #   bash experiments/gpu.sh speed         # cooptele sweep against the benchmark at 10,000 missions, cold and warm
 #   bash experiments/gpu.sh speed-xla     # the benchmark under XLA's command-buffer settings (10,000 x 10 s)
 #   bash experiments/gpu.sh speed-100k    # cooptele sweep of 100,000 missions, cold and warm
+#   bash experiments/gpu.sh speed-split   # what a mission's tick costs beyond a flight's, batch 50,000 x 5 s
 #   bash experiments/gpu.sh ipm-loop      # the constrained allocator against the closed form in the loop, batch 10,000
 #   bash experiments/gpu.sh tune-files    # cooptele tune on paper_offsets.yaml and mission.yaml, end to end;
 #                                         # resumes from .gpu/tune_runs.tgz (carry .gpu) and writes it to $OUT
@@ -23,7 +24,7 @@ if [ "$#" -gt 1 ]; then
   for t in "$@"; do bash "$0" "$t"; done
   exit 0
 fi
-target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration|prediction|speed|speed-xla|speed-100k|ipm-loop}
+target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration|prediction|speed|speed-xla|speed-100k|speed-split|ipm-loop}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 { [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \
@@ -93,6 +94,11 @@ case "$target" in
           --precision float32 --plant realistic --batches 10000 --duration 10 --repeats 1 --no-baseline \
           --out "$OUT/bench_mission_10k_10s_cb_$v.json"
     done ;;
+  speed-split)
+    run 200 python3 -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml --precision float32 \
+        --plant ideal realistic --batches 50000 --duration 5 --repeats 1 --no-baseline --out "$OUT/bench_mission_50k_5s.json"
+    run 200 python3 -m experiments.bench_closed_loop --mode flight --config configs/mission.yaml --precision float32 \
+        --plant ideal realistic --batches 50000 --duration 5 --repeats 1 --no-baseline --out "$OUT/bench_flight_50k_5s.json" ;;
   ipm-loop)
     run 300 python3 -m experiments.bench_ipm_loop --batches 10000 --duration 2 --repeats 2 --precision float32 \
         --out "$OUT/ipm_in_loop_gpu.json" ;;
