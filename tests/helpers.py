@@ -29,8 +29,6 @@ CLOSED_FORM = {"allocation.solver": "closed_form"}
 
 _start = jax.jit(loop.start)
 _advance = jax.jit(loop.advance, static_argnames="record")
-_start_batch = jax.jit(jax.vmap(loop.start, in_axes=(None, None, 0)))
-_advance_batch = jax.jit(jax.vmap(functools.partial(loop.advance, record=False), in_axes=(0, 0, None, None, None)))
 
 
 @functools.lru_cache(maxsize=None)
@@ -65,15 +63,6 @@ def fly(s, sample, record=True, start=None):
         logs.append(log)
     log = jax.tree.map(lambda *xs: np.concatenate(xs), *logs) if record else None
     return mx.finalize(carry.acc, s.t_control), log
-
-
-def fly_batch(s, samples):
-    """Metrics (leading batch axis) of ``jax.vmap(loop.fly)`` over ``samples`` (record off)."""
-    ep, carry = _start_batch(s.model, s.params, samples)
-    for k0 in _segments(s):
-        sl = slice(k0, k0 + SEGMENT)
-        carry = _advance_batch(ep, carry, jnp.arange(k0, k0 + SEGMENT), s.ref_p[sl], s.ref_v[sl])[0]
-    return jax.vmap(lambda a: mx.finalize(a, s.t_control))(carry.acc)
 
 
 def offsets_at_max(cfg, n_samples, seed=0):

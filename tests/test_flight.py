@@ -8,7 +8,7 @@ import pytest
 from cooptele.config import validate
 from cooptele.sim import build, loop
 
-from helpers import CLOSED_FORM, fly, fly_batch, offsets_at_max, paper_cfg, paper_setup
+from helpers import CLOSED_FORM, fly, offsets_at_max, paper_cfg, paper_setup
 
 BOUND = 0.30  # m, "maximum position error less than 30 cm" (Sec. IV)
 
@@ -28,15 +28,15 @@ def test_nominal_flight_within_papers_bound_and_reaches_target(setup):
 
 
 def test_flight_with_10_percent_contact_offsets_within_bound(setup):
+    """Four teams with every contact offset at the configured 10 %, flown one by one on the
+    nominal test's compiled program (batched flights: tests/test_batch.py)."""
     s = setup
     off = offsets_at_max(s.cfg, 4, seed=3)
     assert np.allclose(np.linalg.norm(off, axis=-1), 0.1 * 0.30)
-    m = fly_batch(s, loop.Sample(offsets=np.asarray(off)))
-    assert not np.any(np.asarray(m.diverged))
-    assert np.all(np.asarray(m.max_position_error_m) < BOUND), np.asarray(m.max_position_error_m)
-    # a single vmapped lane equals the one-sample flight
-    m0, _ = fly(s, loop.Sample(offsets=np.asarray(off[0])))  # the nominal test's compiled program
-    np.testing.assert_allclose(np.asarray(m.max_position_error_m)[0], float(m0.max_position_error_m), rtol=1e-9)
+    for o in off:
+        m, _ = fly(s, s.sample(np.asarray(o)))
+        assert not bool(m.diverged)
+        assert float(m.max_position_error_m) < BOUND, float(m.max_position_error_m)
 
 
 @pytest.mark.slow  # a check of the suite's own helper (its own compile of loop.fly)
