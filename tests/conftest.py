@@ -24,7 +24,7 @@ jax.config.update("jax_enable_x64", True)
 
 
 # Files of one long compile and few tests go to the workers first: pytest-xdist hands out
-# the files with the most tests first, which would leave these three to the end, one
+# the files with the most tests first, which would leave these to the end, one
 # worker flying them alone. None shares a compiled program with another file, so starting
 # them together compiles nothing twice. The rest keep xdist's order (most tests first).
 FIRST = ("test_tune_mission.py", "test_gradients.py", "test_tune.py")
