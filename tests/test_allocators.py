@@ -50,7 +50,9 @@ def test_wrench_equality_and_closed_form_where_nothing_is_active(params, name):
         np.testing.assert_allclose(np.asarray(params.nominal.G @ f.reshape(-1)), np.asarray(prob.f_E), atol=1e-6)
         f_cf, _ = closed_form.allocate(params, prob)
         assert _chi(params, f_cf, prob).max() < 0  # nothing active: (16) is (15) under (14)
-        np.testing.assert_allclose(np.asarray(f), np.asarray(f_cf), atol=1e-5)
+        # ... so the constrained allocator returns it before any iteration, to rounding
+        assert int(info.iterations) == 0, int(info.iterations)
+        np.testing.assert_allclose(np.asarray(f), np.asarray(f_cf), atol=1e-9)
     # vmap over problems equals one call each
     probs = jax.tree.map(lambda *a: jnp.stack(a), _problem(params, [0, 0, 44.1, 0, 0, 0]),
                          _problem(params, [1.0, -2.0, 46.0, 0.3, -0.2, 0.1]))

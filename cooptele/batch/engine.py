@@ -62,7 +62,9 @@ def operator_draw(seed: int, j, pop, dtype):
 
 
 def _on_host(x):
-    return not jax.dtypes.issubdtype(jnp.asarray(x).dtype, jax.dtypes.prng_key)
+    """A leaf NumPy can hold (everything but typed PRNG keys)."""
+    dtype = getattr(x, "dtype", None)
+    return dtype is None or not jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key)
 
 
 def _stack(trees):
