@@ -9,7 +9,7 @@
 #   bash experiments/gpu.sh prediction    # the committed calibrated scenario's study, both arms
 #   bash experiments/gpu.sh speed         # cooptele sweep against the benchmark at 10,000 missions, cold and warm
 #   bash experiments/gpu.sh speed-xla     # the benchmark under XLA's command-buffer settings (10,000 x 10 s)
-#   bash experiments/gpu.sh speed-100k    # cooptele sweep of 100,000 missions, cold and warm
+#   bash experiments/gpu.sh speed-100k    # cooptele sweep of 100,000 missions, cold (then speed-100k-warm)
 #   bash experiments/gpu.sh speed-split   # what a mission's tick costs beyond a flight's, batch 50,000 x 5 s
 #   bash experiments/gpu.sh ipm-loop      # the constrained allocator against the closed form in the loop, batch 10,000
 #   bash experiments/gpu.sh tune-files    # cooptele tune on paper_offsets.yaml and mission.yaml, end to end;
@@ -24,7 +24,7 @@ if [ "$#" -gt 1 ]; then
   for t in "$@"; do bash "$0" "$t"; done
   exit 0
 fi
-target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration|prediction|speed|speed-xla|speed-100k|speed-split|ipm-loop}
+target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration|prediction|speed|speed-xla|speed-100k|speed-100k-warm|speed-split|ipm-loop}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 { [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \
@@ -36,6 +36,14 @@ python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.d
 # still says how far it got.
 run() { local t=$1; shift; echo "== $*"; timeout "$t" "$@" 2>&1 | tr '\r' '\n' | tee -a "$OUT/log_$target.txt" | tail -60
         echo "rc=${PIPESTATUS[0]}"; }
+# sweeps LIMIT FILE NAME RUN...: `cooptele sweep FILE` once per RUN (cold, warm), each run's wall
+# time to $OUT/sweep_times_NAME.txt and its timing.json to $OUT/timing_NAME_RUN.json.
+sweeps() { local t=$1 file=$2 name=$3; shift 3; local r s0
+           for r in "$@"; do
+             s0=$SECONDS; run "$t" python3 -m cooptele sweep "$file" --out "/tmp/s_${name}_$r" | tail -4
+             echo "sweep $name $r: $((SECONDS - s0)) s wall" | tee -a "$OUT/sweep_times_$name.txt"
+             [ -f "/tmp/s_${name}_$r/timing.json" ] && cp "/tmp/s_${name}_$r/timing.json" "$OUT/timing_${name}_$r.json"
+           done; }
 case "$target" in
   allocation)
     run 240 python3 -m experiments.bench_allocation --precision f32 --batches 8192 65536 --repeats 3 --interleave \
@@ -76,11 +84,7 @@ case "$target" in
     rm -rf "$COOPTELE_CACHE_DIR"
     sed 's/^samples: .*/samples: 10000/; s/^chunk: .*/chunk: 10000/; s/^lanes: .*/lanes: 10000/' \
         configs/sweeps/mission_100k.yaml > configs/sweeps/mission_10k_gpu.yaml
-    for t in cold warm; do
-      s0=$SECONDS; run 200 python3 -m cooptele sweep configs/sweeps/mission_10k_gpu.yaml --out "/tmp/s10k_$t" | tail -4
-      echo "sweep 10k $t: $((SECONDS - s0)) s wall" | tee -a "$OUT/sweep_times.txt"
-      cp "/tmp/s10k_$t/timing.json" "$OUT/timing_10k_$t.json"
-    done ;;
+    sweeps 200 configs/sweeps/mission_10k_gpu.yaml 10k cold warm ;;
   speed-xla)
     # XLA's command buffers (CUDA graphs): the default set, with while loops and conditionals
     # recorded too, and none; the 10,000-mission benchmark at 10 s under each.
@@ -103,14 +107,14 @@ case "$target" in
     run 300 python3 -m experiments.bench_ipm_loop --batches 10000 --duration 2 --repeats 2 --precision float32 \
         --out "$OUT/ipm_in_loop_gpu.json" ;;
   speed-100k)
-    # The speed target: configs/sweeps/mission_100k.yaml cold (empty compilation cache), then warm.
+    # The speed target, configs/sweeps/mission_100k.yaml, from an empty compilation cache. Each
+    # run takes about 6 min on an H100, so the warm one is its own call on the same machine.
     export COOPTELE_CACHE_DIR=/tmp/cc_100k
     rm -rf "$COOPTELE_CACHE_DIR"
-    for t in cold warm; do
-      s0=$SECONDS; run 290 python3 -m cooptele sweep configs/sweeps/mission_100k.yaml --out "/tmp/s100k_$t" | tail -4
-      echo "sweep 100k $t: $((SECONDS - s0)) s wall" | tee -a "$OUT/sweep_times_100k.txt"
-      cp "/tmp/s100k_$t/timing.json" "$OUT/timing_100k_$t.json"
-    done ;;
+    sweeps 560 configs/sweeps/mission_100k.yaml 100k cold ;;
+  speed-100k-warm)
+    export COOPTELE_CACHE_DIR=/tmp/cc_100k  # the cache speed-100k left on this machine
+    sweeps 560 configs/sweeps/mission_100k.yaml 100k warm ;;
   tune-files)
     # Each tune run checkpoints; a call cut short by its limit is continued by the next one
     # (the runs' folders travel as one archive: copy $OUT/tune_runs.tgz to .gpu/, carry .gpu).
