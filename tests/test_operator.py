@@ -84,9 +84,13 @@ def test_delay_line_delays_by_lag_ticks(lag):
         line, out = op.delay_step(line, jnp.array([t], dtype=float), jnp.asarray(lag))
         return line, out[0]
 
-    _, out = jax.lax.scan(body, line, jnp.arange(100))
+    line, out = jax.lax.scan(body, line, jnp.arange(100))
     expect = np.where(np.arange(100) >= lag, np.arange(100) - lag, -1.0)
     np.testing.assert_array_equal(out, expect)
+    # a finished sample's line (write False) stays as it was and reads as before
+    held, late = op.delay_step(line, jnp.array([100.0]), jnp.asarray(lag), write=False)
+    jax.tree.map(np.testing.assert_array_equal, held, line)
+    assert float(late[0]) == (100.0 if lag == 0 else 100.0 - lag)
 
 
 def test_operator_perceives_a_step_exactly_delay_ticks_late():
@@ -211,7 +215,7 @@ def test_jit_vmap_over_subjects_and_feedback_only_through_the_force():
     np.testing.assert_allclose(jax.jit(replay)(on), on["f_h"][0], rtol=0, atol=1e-12)
     # No operator input or parameter can carry the feedback switches.
     assert list(inspect.signature(op.operator_step).parameters) == [
-        "params", "state", "observation", "probe", "dt",
+        "params", "state", "observation", "probe", "dt", "write",
     ]  # fmt: skip
     names = {f for f in op.OperatorParams.__dataclass_fields__}
     assert names.isdisjoint(fb.FeedbackParams.__dataclass_fields__)

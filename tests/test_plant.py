@@ -74,6 +74,9 @@ def test_channel_holds_the_newest_arrived_packet_under_jitter_and_loss():
     assert 0.1 < np.mean(lost) < 0.3 and len(set(extra)) == jit_ + 1  # the draws do what they say
     ages = np.arange(n)[20:] - np.asarray(out[20:])
     assert ages.min() >= d and np.all(np.diff(out) >= 0)  # never early, never back in time
+    # a finished sample's link (write False) sends nothing and stays as it was
+    held, _ = delay.channel_step(ch, jnp.array(7.0), n, 0, 0, 0.0, key, write=False)
+    jax.tree.map(np.testing.assert_array_equal, held, ch)
     # switched off, the channel passes the payload straight through
     ch = delay.channel_init(jnp.array(-1.0), 128)
     _, y = delay.channel_step(ch, jnp.array(5.0), 0, d, jit_, loss, key, on=False)

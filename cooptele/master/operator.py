@@ -100,16 +100,19 @@ def delay_init(fill: jax.Array, length: int) -> DelayLine:
     return DelayLine(buffer=jnp.tile(fill[None], (length, 1)), head=jnp.zeros((), jnp.int32))
 
 
-def delay_step(line: DelayLine, sample: jax.Array, lag: jax.Array) -> tuple[DelayLine, jax.Array]:
+def delay_step(line: DelayLine, sample: jax.Array, lag: jax.Array, write=True) -> tuple[DelayLine, jax.Array]:
     """Write ``sample`` (D,), then read the one written ``lag`` pushes ago (0 = itself).
 
-    ``lag`` () int is clipped to ``[0, N-1]``. Returns ``(line', delayed (D,))``.
+    ``lag`` () int is clipped to ``[0, N-1]``. ``write`` False leaves the line as it was
+    (one slot is written either way, so a finished sample costs no copy of the buffer).
+    Returns ``(line', delayed (D,))``.
     """
     n = line.buffer.shape[0]
-    buf = line.buffer.at[line.head].set(sample)
+    head = line.head
     lag = jnp.clip(lag, 0, n - 1)
-    out = buf[(line.head - lag) % n]
-    return DelayLine(buffer=buf, head=(line.head + 1) % n), out
+    out = jnp.where(lag == 0, sample, line.buffer[(head - lag) % n])  # an older slot: the write does not touch it
+    buf = line.buffer.at[head].set(jnp.where(write, sample, line.buffer[head]))
+    return DelayLine(buffer=buf, head=jnp.where(write, (head + 1) % n, head)), out
 
 
 # --------------------------------------------------------------------------- subjects
@@ -399,6 +402,7 @@ def operator_step(
     observation: Observation,
     probe: ProbeState,
     dt: float,
+    write=True,
 ) -> tuple[OperatorState, jax.Array]:
     """One tick of the subject. Returns ``(state', f_h (3,) N)`` on the probe.
 
@@ -406,6 +410,8 @@ def operator_step(
       observation: what the camera shows now (:func:`camera_view`).
       probe: the probe's position (m) and velocity (m/s) as felt by the hand.
       dt: tick, s (1e-3).
+      write: () bool, False for a finished sample: its percept delay line is left as it
+        was (the caller keeps the rest of its state), one slot written either way.
     """
     key, k_percept, k_motor, k_drift = jax.random.split(state.key, 4)
     dtype = state.p_hat.dtype
@@ -421,7 +427,7 @@ def operator_step(
 
     # Reaction delay.
     lag = jnp.round(params.delay / dt).astype(jnp.int32)
-    line, late = delay_step(state.delay, jnp.concatenate([y, vis_now[None]]), lag)
+    line, late = delay_step(state.delay, jnp.concatenate([y, vis_now[None]]), lag, write)
     y_late, seen = late[:3], late[3] > 0.5
 
     # Visual tracker while seen; while hidden, dead-reckoning on the velocity predicted

@@ -360,28 +360,30 @@ class OperatorSource:
         env, dev = mp.env, mp.device
         centres, radii, vels, joints = team_spheres(mp, self.grasp, self.rigid_c, self.rigid_r, s)
         obs = op.camera_view(env, s.p, joints)
-        ds = state.dev
-        os_, f_h = op.operator_step(subject, state.op, obs, dv.probe_of(ds), dt)
         c = co.clearance(centres, radii, vels, env)
+        dist = so3.safe_norm(s.p - env.target, 1e-12)
+        hit = active & (c.d <= 0.0)
+        done = active & ~hit & (dist < env.completion_radius)
+        still = active & ~hit & ~done
+        # The ring buffers (the percept delay, both channels) are written in place only
+        # while the sample flies; the rest of a finished sample's master side is held below.
+        ds = state.dev
+        os_, f_h = op.operator_step(subject, state.op, obs, dv.probe_of(ds), dt, write=still)
         v_d = dv.reference_rate(dev, ds)
         ln = self.link
         on = ln.on_channel > 0.5
         ch_d, ch_j = ln.channel_delay.astype(jnp.int32), ln.channel_jitter.astype(jnp.int32)
         k_b, k_f = jax.random.split(jax.random.fold_in(self.link_key, tick))
         bwd, got = delay.channel_step(state.bwd, _slave_packet(c, s), tick, ch_d, ch_j,
-                                      ln.channel_loss, k_b, on)  # fmt: skip
+                                      ln.channel_loss, k_b, on, write=still)  # fmt: skip
         terms = fb.feedback_force(mp.feedback, ds.x_m, ds.v_m, got[0], got[1:4], got[4], ds.x_d, v_d,
                                   got[5:8], got[8:11], dev.force_limit)  # fmt: skip
         ds_new = dv.device_step(dev, ds, f_h, terms.f_c, dt)
         fwd, x_ref = delay.channel_step(state.fwd, _master_packet(dev, ds_new), tick, ch_d, ch_j,
-                                        ln.channel_loss, k_f, on)  # fmt: skip
+                                        ln.channel_loss, k_f, on, write=still)  # fmt: skip
 
         a = state.mis
         t = tick.astype(radii.dtype) * dt
-        dist = so3.safe_norm(s.p - env.target, 1e-12)
-        hit = active & (c.d <= 0.0)
-        done = active & ~hit & (dist < env.completion_radius)
-        still = active & ~hit & ~done
         stf = still.astype(radii.dtype)
         T = env.temperature
         nan3 = jnp.full((3,), jnp.nan, radii.dtype)
@@ -415,18 +417,34 @@ class OperatorSource:
             f_e=terms.f_e, f_c=terms.f_c, d=c.d, d_res=terms.d_res, v_o=c.v, part=c.index,
             obstacle=c.obstacle, visible=obs.visible, p_hat=os_.p_hat, active=active,
         )  # fmt: skip
-        new = MissionState(dev=select(still, ds_new, ds), op=select(still, os_, state.op), mis=mis,
-                           fwd=select(still, fwd, state.fwd), bwd=select(still, bwd, state.bwd),
+        held_op = select(still, os_.replace(delay=None), state.op.replace(delay=None)).replace(delay=os_.delay)
+        new = MissionState(dev=select(still, ds_new, ds), op=held_op, mis=mis, fwd=fwd, bwd=bwd,
                            x_ref=jnp.where(still, x_ref, state.x_ref))  # fmt: skip
         return new, still, log
 
     def end_period(self, before: MissionState, after: MissionState, keep, diverge, k):
-        """A diverged sample keeps its master side at the last healthy period and is flagged."""
-        kept = select(keep, after, before)
+        """A diverged sample keeps its master side at the last healthy period and is flagged.
+
+        Its ring buffers stay as they are: it never flies again, so nothing reads them, and
+        a select of whole buffers every period would cost more than the rest of the state."""
+        kept = _with_rings(select(keep, _with_rings(after, None), _with_rings(before, None)), after)
         t_c = k * self.dt * self.control_every
         mis = kept.mis.replace(diverged=before.mis.diverged | diverge,
                                t_diverged=jnp.where(diverge, t_c, before.mis.t_diverged))
         return kept.replace(mis=mis)
+
+
+def _with_rings(state: MissionState, rings_of: MissionState | None) -> MissionState:
+    """``state`` with the ring buffers (percept delay line, both channels' slots) of
+    ``rings_of`` (None: without them)."""
+    r = rings_of
+    return state.replace(
+        op=state.op.replace(delay=None if r is None else r.op.delay),
+        fwd=state.fwd.replace(buf=None, sent=None, arrive=None) if r is None else
+        state.fwd.replace(buf=r.fwd.buf, sent=r.fwd.sent, arrive=r.fwd.arrive),
+        bwd=state.bwd.replace(buf=None, sent=None, arrive=None) if r is None else
+        state.bwd.replace(buf=r.bwd.buf, sent=r.bwd.sent, arrive=r.bwd.arrive),
+    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------- flight
