@@ -56,6 +56,7 @@ def test_paper_config_flies_the_documented_draw_of_10_percent_offsets():
         ({"contacts": {"heights": 0.5}}, "contacts.heights", "within"),
         ({"contacts": {"azimuths_deg": [0, 120]}}, "contacts.azimuths_deg", "need 3"),
         ({"rates": {"physics_dt": -0.001}}, "rates.physics_dt", "greater than 0"),
+        ({"plant": {"joints": {"damping": 0.8}}}, "plant.joints.damping", "explicit damping"),
     ],
 )
 def test_bad_input_is_refused_naming_key_and_rule(raw, key, rule):

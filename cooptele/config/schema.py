@@ -230,6 +230,17 @@ class ScenarioConfig(_Strict):
         return self
 
     @model_validator(mode="after")
+    def _explicit_joint_damping(self):
+        # The joints' viscous damping is integrated explicitly (eulerdamp off, docs/modeling.md):
+        # keep dt * damping / inertia, the fraction of a joint's spin it removes per tick, small.
+        j = self.plant.joints
+        limit = 0.1 * min(self.vehicles.inertia) / self.rates.physics_dt
+        if j.enabled and j.damping > limit:
+            raise ValueError(f"plant.joints.damping: {j.damping:g} N m s/rad, at most 0.1 x the smallest vehicle "
+                             f"inertia / rates.physics_dt = {limit:g} (explicit damping)")
+        return self
+
+    @model_validator(mode="after")
     def _per_contact_lengths(self):
         n = self.vehicles.count
         c = self.contacts

@@ -103,7 +103,7 @@ def build_mjcf(cfg, grasp: Grasp, grasp_nominal: Grasp | None = None) -> str:
   <compiler angle="radian"/>
   <default><geom contype="0" conaffinity="0"/></default>
   <option timestep="{cfg.rates.physics_dt}" integrator="Euler" gravity="0 0 -9.81">
-    <flag contact="disable"/>
+    <flag contact="disable" eulerdamp="disable"/>
   </option>
   <worldbody>
     <light pos="0 0 5" dir="0 0 -1"/>

@@ -12,7 +12,8 @@ physics, each switchable (:class:`cooptele.model.params.PlantParams`):
   (exact discretisation of time constant ``tau``) under a slew-rate limit, and produces
   its thrust coefficient times that;
 * **joint friction** (every tick): a tanh-smoothed Coulomb torque on each ball joint
-  (``qfrc_applied``), besides MuJoCo's viscous ``dof_damping``;
+  (``qfrc_applied``), besides MuJoCo's viscous ``dof_damping`` (explicit: the model's
+  Euler has its implicit damping off, docs/modeling.md "Integrator");
 * **sensing** (every control period, :mod:`cooptele.sim.sensing`).
 
 The episode drives the plant through pure functions of one sample: :func:`init`,
