@@ -2,6 +2,7 @@
 and a closed loop with a point-mass slave that follows x_d perfectly."""
 
 import inspect
+import re
 
 import jax
 import jax.numpy as jnp
@@ -81,16 +82,37 @@ def test_delay_line_delays_by_lag_ticks(lag):
     line = op.delay_init(jnp.array([-1.0]), 32)
 
     def body(line, t):
-        line, out = op.delay_step(line, jnp.array([t], dtype=float), jnp.asarray(lag))
+        line, out = op.delay_step(line, jnp.array([t], dtype=float), jnp.asarray(lag), t)
         return line, out[0]
 
     line, out = jax.lax.scan(body, line, jnp.arange(100))
     expect = np.where(np.arange(100) >= lag, np.arange(100) - lag, -1.0)
     np.testing.assert_array_equal(out, expect)
     # a finished sample's line (write False) stays as it was and reads as before
-    held, late = op.delay_step(line, jnp.array([100.0]), jnp.asarray(lag), write=False)
+    held, late = op.delay_step(line, jnp.array([100.0]), jnp.asarray(lag), 100, write=False)
     jax.tree.map(np.testing.assert_array_equal, held, line)
     assert float(late[0]) == (100.0 if lag == 0 else 100.0 - lag)
+
+
+def test_delay_line_writes_a_batch_in_place_at_a_shared_tick():
+    """Samples of one batch share the tick: in a loop XLA writes the batch's buffers in
+    place (a dynamic-update-slice, no copy of the buffers per tick); each sample reads at
+    its own lag."""
+    lines = jax.vmap(lambda f: op.delay_init(f, 8))(jnp.zeros((3, 2)))
+    step = jax.vmap(op.delay_step, in_axes=(0, 0, 0, None, 0))
+
+    def loop(lines, lags):
+        def body(c, t):
+            c, out = step(c, jnp.full((3, 2), t, jnp.float32), lags, t, jnp.ones(3, bool))
+            return c, out
+        return jax.lax.scan(body, lines, jnp.arange(16))
+
+    hlo = jax.jit(loop, donate_argnums=0).lower(lines, jnp.array([0, 1, 2])).compile().as_text()
+    assert "dynamic-update-slice" in hlo
+    assert not re.search(r"= f32\[3,8,2\]\S* copy\(", hlo), "the delay line's buffers are copied"
+    for t in range(6):
+        lines, out = step(lines, jnp.full((3, 2), float(t)), jnp.array([0, 1, 2]), t, jnp.ones(3, bool))
+    np.testing.assert_array_equal(out[:, 0], [5.0, 4.0, 3.0])
 
 
 def test_operator_perceives_a_step_exactly_delay_ticks_late():
@@ -102,11 +124,11 @@ def test_operator_perceives_a_step_exactly_delay_ticks_late():
     obs = op.Observation(position=jnp.array([0.0, -1.0, 0.0]), visible=jnp.asarray(True), camera=ENV.camera)
     probe = dv.ProbeState(x=jnp.zeros(3), v=jnp.zeros(3))
 
-    def body(st, _):
-        st, _ = op.operator_step(s, st, obs, probe, DT)
+    def body(st, tick):
+        st, _ = op.operator_step(s, st, obs, probe, DT, tick)
         return st, st.p_hat
 
-    _, p_hat = jax.lax.scan(body, state, None, length=200)
+    _, p_hat = jax.lax.scan(body, state, jnp.arange(200))
     np.testing.assert_array_equal(p_hat[:n], 0.0)  # still the buffered start
     assert float(p_hat[n, 1]) < 0.0  # the step is seen at tick n
 
@@ -129,11 +151,11 @@ def test_camera_view_occlusion():
 def _fly(subj, fbp, key, seconds=60.0, radius=TEAM_RADIUS):
     """Operator + device + feedback + a point-mass slave with x = x_d exactly."""
 
-    def body(carry, _):
+    def body(carry, tick):
         ds, os_, = carry
         x, v = ds.x_d, dv.reference_rate(DEV, ds)
         obs = op.camera_view(ENV, x)
-        os_, f_h = op.operator_step(subj, os_, obs, dv.probe_of(ds), DT)
+        os_, f_h = op.operator_step(subj, os_, obs, dv.probe_of(ds), DT, tick)
         c = co.clearance(x[None], jnp.array([radius]), v[None], ENV)
         terms = fb.feedback_force(
             fbp, ds.x_m, ds.v_m, c.d, c.n_o, c.v, ds.x_d, v, x, v, DEV.force_limit
@@ -144,7 +166,7 @@ def _fly(subj, fbp, key, seconds=60.0, radius=TEAM_RADIUS):
         return (ds, os_), out
 
     init = (dv.device_init(DEV, ENV.start), op.operator_init(subj, key))
-    _, out = jax.lax.scan(body, init, None, length=int(seconds / DT))
+    _, out = jax.lax.scan(body, init, jnp.arange(int(seconds / DT)))
     return out
 
 
@@ -200,8 +222,8 @@ def test_jit_vmap_over_subjects_and_feedback_only_through_the_force():
 
     def replay(rec):
         def body(st, inp):
-            obs, probe_prev = inp
-            return op.operator_step(subj0, st, obs, probe_prev, DT)
+            obs, probe_prev, tick = inp
+            return op.operator_step(subj0, st, obs, probe_prev, DT, tick)
 
         probes = jax.tree.map(lambda a: a[0], rec["probe"])
         prev = jax.tree.map(
@@ -209,13 +231,14 @@ def test_jit_vmap_over_subjects_and_feedback_only_through_the_force():
             dv.probe_of(dv.device_init(DEV)),
         )  # fmt: skip
         obs = jax.tree.map(lambda a: a[0], rec["obs"])
-        _, f_h = jax.lax.scan(body, op.operator_init(subj0, keys[0]), (obs, prev))
+        ticks = jnp.arange(prev.x.shape[0])
+        _, f_h = jax.lax.scan(body, op.operator_init(subj0, keys[0]), (obs, prev, ticks))
         return f_h
 
     np.testing.assert_allclose(jax.jit(replay)(on), on["f_h"][0], rtol=0, atol=1e-12)
     # No operator input or parameter can carry the feedback switches.
     assert list(inspect.signature(op.operator_step).parameters) == [
-        "params", "state", "observation", "probe", "dt", "write",
+        "params", "state", "observation", "probe", "dt", "tick", "write",
     ]  # fmt: skip
     names = {f for f in op.OperatorParams.__dataclass_fields__}
     assert names.isdisjoint(fb.FeedbackParams.__dataclass_fields__)
@@ -231,14 +254,14 @@ def _hold(subj, f_extra, seconds=3.0):
     the probe settles where the subject's aimed-for displacement and the forces balance."""
     obs = op.camera_view(ENV, ENV.start)
 
-    def body(carry, _):
+    def body(carry, tick):
         ds, os_ = carry
-        os_, f_h = op.operator_step(subj, os_, obs, dv.probe_of(ds), DT)
+        os_, f_h = op.operator_step(subj, os_, obs, dv.probe_of(ds), DT, tick)
         f_c = fb.centring_force(FB_ON, ds.x_m, ds.v_m) + f_extra
         return (dv.device_step(DEV, ds, f_h, f_c, DT), os_), None
 
     init = (dv.device_init(DEV, ENV.start), op.operator_init(subj, jax.random.PRNGKey(0)))
-    (ds, os_), _ = jax.lax.scan(body, init, None, length=int(seconds / DT))
+    (ds, os_), _ = jax.lax.scan(body, init, jnp.arange(int(seconds / DT)))
     return ds.x_m, os_.felt
 
 

@@ -7,7 +7,8 @@ One subject is a pure ``(operator_init, operator_step)`` pair. Per 1 kHz tick:
 2. **Perception**: the seen CoM plus an Ornstein-Uhlenbeck error whose size grows with
    the distance to the camera, larger along the viewing ray (monocular depth).
 3. **Reaction delay**: the percept goes through a fixed-size ring buffer
-   (:class:`DelayLine`) read ``round(delay/dt)`` ticks late.
+   (:class:`DelayLine`, slot ``tick % N`` written at tick ``tick``) read
+   ``round(delay/dt)`` ticks late.
 4. **Estimate**: a 2nd-order visual tracker of position and velocity; while the team is
    hidden it dead-reckons, its velocity estimate moving to the one the subject predicts
    from the probe it feels (efference copy through its belief of the rate gain), and
@@ -84,35 +85,38 @@ def camera_view(
 
 @pytree_dataclass
 class DelayLine:
-    """Fixed-size ring buffer (a pure (init, push/read) pair).
+    """Fixed-size ring buffer indexed by the tick (a pure (init, push/read) pair).
 
     Attributes:
-      buffer: (N, D)  stored samples.
-      head: ()  int, slot of the next write.
+      buffer: (N, D)  stored samples; tick t writes slot ``t % N``.
     """
 
     buffer: jax.Array
-    head: jax.Array
 
 
 def delay_init(fill: jax.Array, length: int) -> DelayLine:
     """Ring buffer of ``length`` slots, all holding ``fill`` (D,)."""
-    return DelayLine(buffer=jnp.tile(fill[None], (length, 1)), head=jnp.zeros((), jnp.int32))
+    return DelayLine(buffer=jnp.tile(fill[None], (length, 1)))
 
 
-def delay_step(line: DelayLine, sample: jax.Array, lag: jax.Array, write=True) -> tuple[DelayLine, jax.Array]:
-    """Write ``sample`` (D,), then read the one written ``lag`` pushes ago (0 = itself).
+def delay_step(line: DelayLine, sample: jax.Array, lag: jax.Array, tick, write=True) -> tuple[DelayLine, jax.Array]:
+    """At tick ``tick`` (() int, counted from the line's start), write ``sample`` (D,) and
+    read the one written ``lag`` ticks ago (0 = itself; before the start, the fill).
 
-    ``lag`` () int is clipped to ``[0, N-1]``. ``write`` False leaves the line as it was
-    (one slot is written either way, so a finished sample costs no copy of the buffer).
+    ``lag`` () int is clipped to ``[0, N-1]``. ``write`` False leaves the line as it was.
+    The slot written depends on the tick alone, not on the sample: under ``vmap`` with a
+    shared tick the write is one in-place update of the batch's buffers, and the read is
+    taken from the written buffer (an older slot, untouched by the write): read from the
+    buffer before it, XLA copies the whole buffer in the loop each tick to keep both.
     Returns ``(line', delayed (D,))``.
     """
     n = line.buffer.shape[0]
-    head = line.head
     lag = jnp.clip(lag, 0, n - 1)
-    out = jnp.where(lag == 0, sample, line.buffer[(head - lag) % n])  # an older slot: the write does not touch it
-    buf = line.buffer.at[head].set(jnp.where(write, sample, line.buffer[head]))
-    return DelayLine(buffer=buf, head=jnp.where(write, (head + 1) % n, head)), out
+    slot = jnp.asarray(tick, jnp.int32) % n
+    held = jax.lax.dynamic_index_in_dim(line.buffer, slot, keepdims=False)
+    buf = jax.lax.dynamic_update_slice_in_dim(line.buffer, jnp.where(write, sample, held)[None], slot, axis=0)
+    out = jnp.where(lag == 0, sample, buf[(slot - lag) % n])
+    return DelayLine(buffer=buf), out
 
 
 # --------------------------------------------------------------------------- subjects
@@ -402,6 +406,7 @@ def operator_step(
     observation: Observation,
     probe: ProbeState,
     dt: float,
+    tick,
     write=True,
 ) -> tuple[OperatorState, jax.Array]:
     """One tick of the subject. Returns ``(state', f_h (3,) N)`` on the probe.
@@ -410,6 +415,8 @@ def operator_step(
       observation: what the camera shows now (:func:`camera_view`).
       probe: the probe's position (m) and velocity (m/s) as felt by the hand.
       dt: tick, s (1e-3).
+      tick: () int, this tick's index from the subject's start (:func:`operator_init`),
+        the slot of its percept delay line.
       write: () bool, False for a finished sample: its percept delay line is left as it
         was (the caller keeps the rest of its state), one slot written either way.
     """
@@ -427,7 +434,7 @@ def operator_step(
 
     # Reaction delay.
     lag = jnp.round(params.delay / dt).astype(jnp.int32)
-    line, late = delay_step(state.delay, jnp.concatenate([y, vis_now[None]]), lag, write)
+    line, late = delay_step(state.delay, jnp.concatenate([y, vis_now[None]]), lag, tick, write)
     y_late, seen = late[:3], late[3] > 0.5
 
     # Visual tracker while seen; while hidden, dead-reckoning on the velocity predicted

@@ -368,7 +368,7 @@ class OperatorSource:
         # The ring buffers (the percept delay, both channels) are written in place only
         # while the sample flies; the rest of a finished sample's master side is held below.
         ds = state.dev
-        os_, f_h = op.operator_step(subject, state.op, obs, dv.probe_of(ds), dt, write=still)
+        os_, f_h = op.operator_step(subject, state.op, obs, dv.probe_of(ds), dt, tick, write=still)
         v_d = dv.reference_rate(dev, ds)
         ln = self.link
         on = ln.on_channel > 0.5
