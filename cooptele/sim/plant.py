@@ -216,9 +216,12 @@ def produced_thrust(params: FlightParams, tr: Truth, state: PlantState):
 def freeze(keep_new, new: PlantState, old: PlantState) -> PlantState:
     """``new`` where ``keep_new``, else ``old``; of the MJX state only (qpos, qvel, time): the
     Euler step is a function of (qpos, qvel, ctrl, qfrc_applied), so the other fields of a
-    frozen sample are recomputed from them at its next step."""
+    frozen sample are recomputed from them at its next step. The ESC line and its tick
+    count are ``new``'s either way: a frozen sample never flies again, nothing reads what
+    its line is written, and a select of the whole line each tick would cost more than
+    the write."""
     w = lambda a, b: jnp.where(keep_new, a, b)  # noqa: E731
     d = new.data.replace(qpos=w(new.data.qpos, old.data.qpos), qvel=w(new.data.qvel, old.data.qvel),
                          time=w(new.data.time, old.data.time))  # fmt: skip
-    rest = jax.tree.map(w, (new.thrust, new.esc, new.tick, new.sensor), (old.thrust, old.esc, old.tick, old.sensor))
-    return PlantState(data=d, thrust=rest[0], esc=rest[1], tick=rest[2], sensor=rest[3])
+    thrust, sensor = jax.tree.map(w, (new.thrust, new.sensor), (old.thrust, old.sensor))
+    return PlantState(data=d, thrust=thrust, esc=new.esc, tick=new.tick, sensor=sensor)
