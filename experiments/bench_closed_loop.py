@@ -182,6 +182,12 @@ def bench_jax(args, precision, plant):
             out = jax.block_until_ready(compiled(*inputs))
             times.append(time.perf_counter() - t0)
         wall = float(np.median(times))
+        if args.profile:  # one more call under the profiler, and the program (experiments/profile_ops.py)
+            where = Path(args.profile) / f"{args.mode}_{precision}_{plant}_{batch}"
+            where.mkdir(parents=True, exist_ok=True)
+            (where / "program.hlo.txt").write_text(compiled.as_text())
+            with jax.profiler.trace(str(where)):
+                jax.block_until_ready(compiled(*inputs))
         metrics = out if args.mode == "flight" else out.flight
         xla_bytes = None
         if mem is not None:
@@ -309,6 +315,8 @@ def main(argv=None):
                     help="also time mjx.step alone (same steps, hover thrust): the physics share of the loop")
     ap.add_argument("--plant", nargs="+", choices=("ideal", "realistic"), default=["ideal", "realistic"],
                     help="the paper's ideal team (what the baseline flies) and/or every plant effect on")
+    ap.add_argument("--profile", default=None, metavar="DIR",
+                    help="also trace one call per row under jax.profiler into DIR (read it with experiments/profile_ops.py)")
     ap.add_argument("--out", default=str(ROOT / "runs" / "bench" / "closed_loop_cpu.json"))
     args = ap.parse_args(argv)
     args.baseline_samples = args.baseline_samples or 4 * (args.workers or os.cpu_count())

@@ -11,11 +11,17 @@
 #   bash experiments/gpu.sh speed-xla     # the benchmark under XLA's command-buffer settings (10,000 x 10 s)
 #   bash experiments/gpu.sh speed-100k    # cooptele sweep of 100,000 missions, cold (then speed-100k-warm)
 #   bash experiments/gpu.sh speed-split   # what a mission's tick costs beyond a flight's, batch 50,000 x 5 s
+#   bash experiments/gpu.sh profile       # where a tick's device time goes: one traced call of 10,000 missions x 0.2 s,
+#                                         # tables by source, name scope, HLO op and frame (experiments/profile_ops.py)
+#   bash experiments/gpu.sh ab            # the 10,000 x 10 s benchmark at this tree, then with each .gpu/NAME.patch
+#                                         # applied in turn (git diff HEAD BASE -- cooptele > .gpu/base.patch; carry .gpu)
 #   bash experiments/gpu.sh ipm-loop      # the constrained allocator against the closed form in the loop, batch 10,000
 #   bash experiments/gpu.sh tune-files    # cooptele tune on paper_offsets.yaml and mission.yaml, end to end;
 #                                         # resumes from .gpu/tune_runs.tgz (carry .gpu) and writes it to $OUT
 #
 # Several targets in one call: bash experiments/gpu.sh allocation mission
+# (the device tool brings back 8 files a call: end such a call with
+#  cd "${OUT:-/tmp/out}" && tar czf results.tgz --remove-files -- *)
 #
 # The GPU image has jax with CUDA but no mujoco: fetch the wheels it lacks once on the
 # development machine into .whl/ (scripts/gpu-wheels.sh .whl qpax==0.1.4) and carry .whl.
@@ -24,7 +30,7 @@ if [ "$#" -gt 1 ]; then
   for t in "$@"; do bash "$0" "$t"; done
   exit 0
 fi
-target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration|prediction|speed|speed-xla|speed-100k|speed-100k-warm|speed-split|ipm-loop}
+target=${1:?usage: gpu.sh allocation|closed-loop|mission|tune|tune-files|calibration|prediction|speed|speed-xla|speed-100k|speed-100k-warm|speed-split|profile|ab|ipm-loop}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 { [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \
@@ -103,6 +109,28 @@ case "$target" in
         --plant ideal realistic --batches 50000 --duration 5 --repeats 1 --no-baseline --out "$OUT/bench_mission_50k_5s.json"
     run 200 python3 -m experiments.bench_closed_loop --mode flight --config configs/mission.yaml --precision float32 \
         --plant ideal realistic --batches 50000 --duration 5 --repeats 1 --no-baseline --out "$OUT/bench_flight_50k_5s.json" ;;
+  profile)
+    # Without command buffers (CUDA graphs), so that the trace sees each kernel (they cost about
+    # 20 % of the run: table "The command against the benchmark" in docs/performance.md).
+    XLA_FLAGS="--xla_gpu_enable_command_buffer=" run 300 python3 -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml --precision float32 \
+        --plant realistic --batches 10000 --duration 0.2 --repeats 1 --no-baseline --profile /tmp/prof \
+        --out "$OUT/bench_mission_profile.json"
+    for d in /tmp/prof/*/; do
+      n=$(basename "$d")
+      for b in source scope op frame; do
+        python3 -m experiments.profile_ops "$d" --by "$b" --top 40 --json "/tmp/prof/${n}_$b.json" | tee -a "$OUT/profile_$n.txt"
+      done
+      # one archive: the device tool brings back a few files per call
+      tar czf "$OUT/profile_$n.tgz" -C /tmp/prof "$n/program.hlo.txt" $(cd /tmp/prof && ls "${n}"_*.json)
+    done ;;
+  ab)
+    bench() { run 200 python3 -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml \
+                  --precision float32 --plant realistic --batches 10000 --duration 10 --repeats 2 --no-baseline --out "$1"; }
+    bench "$OUT/bench_mission_10k_10s_tree.json"
+    for p in .gpu/*.patch; do
+      patch -p1 -s < "$p" && bench "$OUT/bench_mission_10k_10s_$(basename "$p" .patch).json"
+      patch -R -p1 -s < "$p"
+    done ;;
   ipm-loop)
     run 300 python3 -m experiments.bench_ipm_loop --batches 10000 --duration 2 --repeats 2 --precision float32 \
         --out "$OUT/ipm_in_loop_gpu.json" ;;
