@@ -66,7 +66,8 @@ class JointsConfig(_Strict):
     """Friction in the spherical joints: viscous damping plus a smoothed Coulomb term."""
 
     enabled: bool = True
-    damping: float = Field(2e-3, ge=0, le=1, description="N m s/rad, viscous damping per axis")
+    damping: float = Field(2e-3, ge=0, le=1, description="N m s/rad, viscous damping per axis (explicit: at most "
+                           "0.1 x the smallest vehicle inertia / rates.physics_dt)")
     friction: float = Field(0.01, ge=0, le=1, description="N m, Coulomb friction torque per axis")
     friction_speed: float = Field(0.05, gt=0, le=10, description="rad/s, tanh smoothing of the Coulomb term")
 
