@@ -30,7 +30,8 @@ def test_profile_ops_attributes_a_traced_call(tmp_path):
     frames = {r["key"] for r in profile_ops.profile(tmp_path, "frame")["rows"]}
     scopes = {r["key"] for r in profile_ops.profile(tmp_path, "scope", depth=1)["rows"]}
     sources = {r["key"] for r in profile_ops.profile(tmp_path, "source")["rows"]}
-    # XLA fuses the norm into the product, so the fusion is named after one of the two
-    assert frames & {"test_profile_ops.py:_program", "collision.py:safe_norm"}, frames
-    assert scopes & {"norms", "sin", "mul", "reduce_sum"}, scopes
-    assert sources <= {"scenario/collision.py:safe_norm", "(no source)"}, sources
+    # the norm's fusion is named after cooptele's safe_norm (its frame, scope and source
+    # line), the product's after this file
+    assert {"scenario/collision.py:safe_norm", "test_profile_ops.py:_program"} <= frames, frames
+    assert "norms" in scopes, scopes
+    assert sources == {"scenario/collision.py:safe_norm", "(no source)"}, sources
