@@ -110,8 +110,8 @@ case "$target" in
     run 200 python3 -m experiments.bench_closed_loop --mode flight --config configs/mission.yaml --precision float32 \
         --plant ideal realistic --batches 50000 --duration 5 --repeats 1 --no-baseline --out "$OUT/bench_flight_50k_5s.json" ;;
   profile)
-    # Without command buffers (CUDA graphs), so that the trace sees each kernel (they cost about
-    # 20 % of the run: table "The command against the benchmark" in docs/performance.md).
+    # Without command buffers (CUDA graphs), so that the trace sees each kernel (the run is about
+    # 20 % slower without them: table "The command against the benchmark" in docs/performance.md).
     XLA_FLAGS="--xla_gpu_enable_command_buffer=" run 300 python3 -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml --precision float32 \
         --plant realistic --batches 10000 --duration 0.2 --repeats 1 --no-baseline --profile /tmp/prof \
         --out "$OUT/bench_mission_profile.json"
