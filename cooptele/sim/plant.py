@@ -217,8 +217,8 @@ def freeze(keep_new, new: PlantState, old: PlantState) -> PlantState:
     """``new`` where ``keep_new``, else ``old``; of the MJX state only (qpos, qvel, time): the
     Euler step is a function of (qpos, qvel, ctrl, qfrc_applied), so the other fields of a
     frozen sample are recomputed from them at its next step. The ESC line and its tick
-    count are ``new``'s either way: a frozen sample never flies again, nothing reads what
-    its line is written, and a select of the whole line each tick would cost more than
+    count are ``new``'s either way: a frozen sample never flies again, nothing reads what is
+    written to its line, and a select of the whole line each tick would cost more than
     the write."""
     w = lambda a, b: jnp.where(keep_new, a, b)  # noqa: E731
     d = new.data.replace(qpos=w(new.data.qpos, old.data.qpos), qvel=w(new.data.qvel, old.data.qvel),
