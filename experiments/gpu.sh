@@ -11,8 +11,9 @@
 #   bash experiments/gpu.sh speed-xla     # the benchmark under XLA's command-buffer settings (10,000 x 10 s)
 #   bash experiments/gpu.sh speed-100k    # cooptele sweep of 100,000 missions, cold (then speed-100k-warm)
 #   bash experiments/gpu.sh speed-split   # what a mission's tick costs beyond a flight's, batch 50,000 x 5 s
-#   bash experiments/gpu.sh profile       # where a tick's device time goes: one traced call of 10,000 missions x 0.2 s,
-#                                         # tables by source, name scope, HLO op and frame (experiments/profile_ops.py)
+#   bash experiments/gpu.sh profile       # where a tick's device time goes: one traced call of 10,000 missions x 0.2 s
+#                                         # (BATCH=50000: the sweep's lanes), tables by source, name scope, HLO op and
+#                                         # frame (experiments/profile_ops.py)
 #   bash experiments/gpu.sh ab            # the 10,000 x 10 s benchmark at this tree, then with each .gpu/NAME.patch
 #                                         # applied in turn (git diff HEAD BASE -- cooptele > .gpu/base.patch; carry .gpu)
 #   bash experiments/gpu.sh ipm-loop      # the constrained allocator against the closed form in the loop, batch 10,000
@@ -113,8 +114,8 @@ case "$target" in
     # Without command buffers (CUDA graphs), so that the trace sees each kernel (the run is about
     # 20 % slower without them: table "The command against the benchmark" in docs/performance.md).
     XLA_FLAGS="--xla_gpu_enable_command_buffer=" run 300 python3 -m experiments.bench_closed_loop --mode mission --config configs/mission.yaml --precision float32 \
-        --plant realistic --batches 10000 --duration 0.2 --repeats 1 --no-baseline --profile /tmp/prof \
-        --out "$OUT/bench_mission_profile.json"
+        --plant realistic --batches "${BATCH:-10000}" --duration 0.2 --repeats 1 --no-baseline --profile /tmp/prof \
+        --out "$OUT/bench_mission_profile_${BATCH:-10000}.json"
     for d in /tmp/prof/*/; do
       n=$(basename "$d")
       for b in source scope op frame; do

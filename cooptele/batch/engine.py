@@ -25,6 +25,7 @@ import yaml
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from cooptele.allocation.constraints import NAMES
+from cooptele import programs
 from cooptele.batch import store
 from cooptele.batch.spec import RANDOM_GAIN_PATHS, Disc, LogNormal, Normal, Sweep, Uniform
 from cooptele.batch.summary import summarize
@@ -136,6 +137,15 @@ class Engine:
         # the persistent cache), the device's run, the copy of the results to the host
         self.timing = {"lower_s": 0.0, "compile_s": 0.0, "run_s": 0.0, "fetch_s": 0.0}
 
+    def program_key(self) -> dict:
+        """What the compiled chunk closes over (the key of its lowering in
+        :mod:`cooptele.programs`): every grid point's resolved scenario and the sweep's
+        fields that reach the program (not the sample count, chunk, name or file: the
+        samples' indices are its arguments), the devices it is sharded over."""
+        spec = json.loads(self.sweep.spec.model_dump_json(exclude={"samples", "chunk", "name", "base"}))
+        return {"engine": "sweep", "spec": spec, "devices": [str(d) for d in self.devices],
+                "configs": [json.loads(c.model_dump_json()) for c in self.sweep.configs]}
+
     def _disc(self, cfg):
         d = self.sweep.spec.random.get("contacts.offsets")
         return d.disc if isinstance(d, Disc) else 0.0
@@ -243,12 +253,7 @@ class Engine:
         fn = self._compiled.get(len(gp))
         t = self.timing
         if fn is None:
-            t0 = time.perf_counter()
-            lowered = self._fn.lower(point, j)
-            t1 = time.perf_counter()
-            fn = self._compiled[len(gp)] = lowered.compile()
-            t["lower_s"] += t1 - t0
-            t["compile_s"] += time.perf_counter() - t1
+            fn = self._compiled[len(gp)] = programs.compile(self._fn, (point, j), self.program_key(), t)
             self._check_memory(fn)
         t0 = time.perf_counter()
         out = jax.block_until_ready(fn(point, j))

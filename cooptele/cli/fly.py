@@ -42,6 +42,7 @@ def fly(
     import jax.numpy as jnp
     import numpy as np
 
+    from cooptele import programs
     from cooptele.model.geometry import sample_offsets
     from cooptele.reports import figures as figs
     from cooptele.sim import build, loop
@@ -63,8 +64,8 @@ def fly(
         cfg = validate(cfg.model_dump(), {"contacts.offsets": None if offsets == Offsets.nominal
                                           else np.asarray(off).tolist()})
 
-    start = jax.jit(loop.start)
-    advance = jax.jit(loop.advance, static_argnames="record")
+    start = programs.Program(loop.start, "fly.start")
+    advance = programs.Program(loop.advance, "fly.advance")
     per = max(1, int(round(chunk / s.t_control)))
     logs = []
     t0 = time.perf_counter()

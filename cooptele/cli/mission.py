@@ -48,6 +48,7 @@ def mission(
     import jax
     import jax.numpy as jnp
 
+    from cooptele import programs
     from cooptele.master import operator as op
     from cooptele.reports import mission_figures as mf
     from cooptele.sim import mission as ms
@@ -62,8 +63,8 @@ def mission(
     else:
         c = ch.draw_cohort(cfg, mp, 1, seed)
         subject, sample, key = ch.take(c.subject, 0), ch.take(c.sample, 0), c.key[0]
-    start = jax.jit(ms.mission_start)
-    advance = jax.jit(ms.mission_advance, static_argnames="record")
+    start = programs.Program(ms.mission_start, "mission.start")
+    advance = programs.Program(ms.mission_advance, "mission.advance")
     t_c = s.t_control
     per = max(1, int(round(chunk / t_c)))
     logs = []
