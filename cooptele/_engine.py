@@ -51,8 +51,9 @@ def enable_compilation_cache() -> str | None:
     ``COOPTELE_CACHE_DIR`` names the folder (default ``$XDG_CACHE_HOME/cooptele/jax``, i.e.
     ``~/.cache/cooptele/jax``); ``COOPTELE_CACHE_DIR=off`` turns the cache off. A folder the
     user set for JAX itself (``JAX_COMPILATION_CACHE_DIR`` or ``jax.config``) is left alone.
-    Compiled programs are reused across processes: a second ``cooptele`` command on the same
-    shapes skips XLA's compile.
+    Compiled programs, small ones included, are reused across processes: a second
+    ``cooptele`` command on the same shapes skips XLA's compile (and, for the programs of
+    :mod:`cooptele.programs`, JAX's trace).
     """
     import os
 
@@ -71,6 +72,11 @@ def enable_compilation_cache() -> str | None:
     except OSError:
         return None  # an unwritable cache folder must not stop a flight
     jax.config.update("jax_compilation_cache_dir", folder)
+    if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
+        # every program, the small ones too: JAX keeps only those that took over 1 s to
+        # compile, and the set-up's eager operations (one small program each) took 4.4 s of
+        # a warm `cooptele mission` on the 2-core CPU (docs/performance.md, "Compile times")
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return folder
 
 
