@@ -72,11 +72,39 @@ class Truth:
 
 
 @pytree_dataclass
+class MjState:
+    """The part of MJX's ``Data`` the plant carries from tick to tick: what the Euler step
+    reads (qpos, qvel, ctrl, qfrc_applied, time; the model has no activations, mocap
+    bodies, applied Cartesian forces or constraints) and the acceleration it computed.
+    The rest of ``Data`` (kinematics, composite inertias, the factorised mass matrix,
+    actuator moments, geom and site frames) is recomputed from these by every step, so it
+    is neither carried (9 KB a sample, float32) nor computed where nothing reads it."""
+
+    qpos: jax.Array
+    qvel: jax.Array
+    ctrl: jax.Array
+    qfrc_applied: jax.Array
+    time: jax.Array
+    qacc: jax.Array
+
+
+def _carried(d: mjx.Data) -> MjState:
+    return MjState(qpos=d.qpos, qvel=d.qvel, ctrl=d.ctrl, qfrc_applied=d.qfrc_applied, time=d.time, qacc=d.qacc)
+
+
+def _step(model: mjx.Model, s: MjState) -> MjState:
+    """``mjx.step`` of the state ``s`` (the fields it does not carry as ``make_data`` has them)."""
+    d = mjx.make_data(model).replace(qpos=s.qpos, qvel=s.qvel, ctrl=s.ctrl, qfrc_applied=s.qfrc_applied,
+                                     time=s.time, qacc=s.qacc)  # fmt: skip
+    return _carried(mjx.step(model, d))
+
+
+@pytree_dataclass
 class PlantState:
     """The plant's carry.
 
     Attributes:
-      data: MJX state.
+      data: MjState, the MJX state.
       thrust: (n, 4) N, the thrust each rotor produces now (before its coefficient).
       esc: delay Line of (n, 4) commanded thrusts, one slot per physics tick.
       tick: () int, physics ticks flown.
@@ -157,7 +185,7 @@ def truth(state: PlantState, grasp: Grasp) -> TeamState:
 def init(model: mjx.Model, params: FlightParams, tr: Truth) -> PlantState:
     """The plant at rest in the model's initial pose, rotors at the hover set point of the
     nominal team (what the ESCs hold before the first command)."""
-    data = mjx.make_data(model)
+    data = _carried(mjx.make_data(model))
     dtype = data.qpos.dtype
     hover = jnp.full((params.n, 4), (params.nominal.mass * 9.81 / (4 * params.n)), dtype)
     s = truth(PlantState(data=data, thrust=hover, esc=None, tick=None, sensor=None), tr.grasp)
@@ -202,7 +230,7 @@ def tick(model: mjx.Model, params: FlightParams, tr: Truth, state: PlantState) -
     friction = -pp.on_joints * pp.joint_friction * jnp.tanh(w / pp.friction_speed)
     qfrc = d.qfrc_applied.at[BALL_DOF0:].set(friction.astype(d.qfrc_applied.dtype))
     ctrl = d.ctrl
-    d = mjx.step(model, d.replace(ctrl=produced.reshape(-1).astype(ctrl.dtype), qfrc_applied=qfrc))
+    d = _step(model, d.replace(ctrl=produced.reshape(-1).astype(ctrl.dtype), qfrc_applied=qfrc))
     return PlantState(data=d.replace(ctrl=ctrl), thrust=thrust, esc=esc, tick=state.tick + 1,
                       sensor=state.sensor)  # fmt: skip
 
