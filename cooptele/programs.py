@@ -142,8 +142,8 @@ class Compiled:
     def __call__(self, *args):
         return jax.tree.unflatten(self._out_tree, self._compiled(*jax.tree.leaves(args)))
 
-    def memory_analysis(self):
-        return self._compiled.memory_analysis()
+    def __getattr__(self, name):  # memory_analysis, as_text, ... of the compiled program
+        return getattr(self._compiled, name)
 
 
 def _export(jitted, args):

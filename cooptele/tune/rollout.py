@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from cooptele import programs
 from cooptele.batch.engine import draw_offsets, operator_draw, plant_key
 from cooptele.sim import build, episode, loop
 from cooptele.sim import metrics as mx
@@ -32,7 +33,8 @@ from cooptele.tune import objective as obj
 from cooptele.tune.space import Space
 
 # Compiled programs of this process, by everything their trace depends on: a second tune
-# run of the same shapes (a resumed run, another tune file) neither traces nor compiles again.
+# run of the same shapes (a resumed run, another tune file) neither traces nor compiles
+# again; in a new process, the lowering is read from cooptele.programs' store.
 _EXECUTABLES: dict = {}
 
 
@@ -175,8 +177,9 @@ class Problem:
                    tuple((x.shape, x.dtype, getattr(x, "sharding", None)) for x in map(jnp.asarray, leaves)))
             t0 = time.perf_counter()
             fn = _EXECUTABLES.get(key)
-            if fn is None:
-                fn = _EXECUTABLES[key] = self._jit[name].lower(*args).compile()
+            if fn is None:  # its lowering kept across processes too (cooptele.programs)
+                fn = _EXECUTABLES[key] = programs.compile(self._jit[name], args,
+                                                          {"tune": name, "static": self._static_key()})
             self._compiled[name] = fn
             self.compile_s[name] = time.perf_counter() - t0
         return fn
