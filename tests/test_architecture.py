@@ -15,7 +15,7 @@ LAYERS = [
     {"allocation", "master", "scenario"},
     {"model"},
     {"solver"},
-    {"so3", "struct", "fileio", "errors", "_engine", "__init__"},
+    {"so3", "struct", "fileio", "errors", "_engine", "programs", "__init__"},
 ]
 MAX_LINES = 600
 
