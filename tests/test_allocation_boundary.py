@@ -80,9 +80,8 @@ def flagged(data, dtype, within=None):
 def test_no_feasible_problem_near_the_boundary_is_called_infeasible():
     """240 problems of three vehicles (120 on the cylinder, 120 on the box; one compiled
     solver per precision): none of those Clarabel solves flagged INFEASIBLE in float64; in
-    float32 at most one of the ~160 within 1e-3 of the boundary. In the slow tier beside
-    the check of every team and of the rate of 1 in 1000 (the default tier's 42 s went to
-    its ten-minute bound)."""
+    float32 at most one of the ~160 within 1e-3 of the boundary (42 s: in the slow tier,
+    beside the check of every team and of the rate of 1 in 1000)."""
     data = problems(120, 0, counts=(3,))
     total, bad = flagged(data, jnp.float64)
     assert total >= 220, total  # Clarabel solves (nearly) all: the problems are feasible
