@@ -36,26 +36,25 @@ from cooptele.master import feedback as fb
 from cooptele.master import operator as op
 from cooptele.model.geometry import Grasp
 from cooptele.model.params import CHANNEL_BUFFER, FlightParams, PlantParams
-from cooptele.model.state import TeamState
+from cooptele.model.state import TeamState, observe
+from cooptele.scenario import collision as co
+from cooptele.sim import delay, episode
+from cooptele.sim import metrics as mx
+from cooptele.sim.episode import Carry, Episode, StepLog, select
+from cooptele.sim.metrics import Outcome
+from cooptele.sim.plant import Sample
 from cooptele.sim.team_cover import (  # noqa: F401  (part of the mission's API)
     ROTOR_HUB_Z, TOOL_ROD_RADIUS, TOOL_SPHERES, obstacle_names, object_cover, part_names, rigid_cover, team_spheres,
     vehicle_cover,
 )
-from cooptele.scenario import collision as co
-from cooptele.sim import delay, episode
-from cooptele.sim import metrics as mx
-from cooptele.sim.metrics import Outcome
-from cooptele.sim.episode import Carry, Episode, StepLog, select
-from cooptele.model.state import observe
-from cooptele.sim.plant import Sample
+from cooptele.struct import pytree_dataclass, static_field
 
 LINK_STREAM = 7  # fold_in tag of the channel's key (from the operator's)
 
 
 def truth_of(data, grasp: Grasp) -> TeamState:
+    """The true team state of the plant's MJX state ``data``."""
     return observe(data.qpos, data.qvel, grasp.neutral)
-from cooptele.struct import pytree_dataclass, static_field
-
 
 
 # --------------------------------------------------------------------------- parameters
