@@ -17,12 +17,14 @@ everything it depends on:
   mujoco-mjx, and the JAX settings that change a trace (x64, the PRNG implementation,
   the default matmul precision).
 
-A program found there is called as it was exported (``Exported.call``: results bit for
-bit those of the traced function, ``tests/test_programs.py``); XLA's compile of it is
-then served by the persistent cache. The folder only grows (as JAX's cache does):
-delete it, or ``programs/`` in it, at will. With the cache off
-(``COOPTELE_CACHE_DIR=off``), without ``flatbuffers`` (serialisation), or for a function
-``jax.export`` refuses, it compiles as ``jax.jit(fn).lower(*args).compile()`` would.
+Every program is called as exported (``Exported.call``), kept or not: XLA compiles
+that call a little differently from the traced function (last-ulp differences in
+float64 on the CPU), so results depend neither on the cache being on nor on the program
+having been read back (``tests/test_programs.py``). XLA's compile of it is served by the
+persistent cache. The folder only grows (as JAX's cache does): delete it, or
+``programs/`` in it, at will. With the cache off (``COOPTELE_CACHE_DIR=off``) or without
+``flatbuffers`` (serialisation) nothing is kept; a function ``jax.export`` refuses
+compiles as ``jax.jit(fn).lower(*args).compile()`` would.
 """
 
 from __future__ import annotations
@@ -200,14 +202,15 @@ def compile(fn, args: tuple, key, timing: dict | None = None):  # noqa: A001 - j
     jitted = fn if hasattr(fn, "lower") else jax.jit(fn)
     t0 = time.perf_counter()
     where = folder()
-    kept = None
-    if where is not None:
-        path = where / (digest(key, args) + SUFFIX)
-        kept = _load(path) if path.exists() else None
-        if kept is None:
-            kept = _export(jitted, args)
-            if kept is not None:
-                _save(path, kept)  # used in this process either way
+    path = None if where is None else where / (digest(key, args) + SUFFIX)
+    kept = _load(path) if path is not None and path.exists() else None
+    if kept is None:
+        # exported whether or not it is kept: XLA compiles the exported call a little
+        # differently from the traced function (last-ulp differences in float64), and a
+        # result must not depend on the cache being on
+        kept = _export(jitted, args)
+        if kept is not None and path is not None:
+            _save(path, kept)
     if kept is not None:
         lowered = jax.jit(kept[0].call).lower(*jax.tree.leaves(args))
     else:

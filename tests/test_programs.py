@@ -91,6 +91,10 @@ def test_a_function_jax_export_refuses_still_compiles_and_nothing_is_kept(store)
     assert not list(store.iterdir())
 
 
-def test_with_the_cache_off_it_compiles_as_jit(monkeypatch):
+def test_with_the_cache_off_nothing_is_kept_and_the_program_is_the_same(store, monkeypatch):
+    kept = programs.compile(make(), ARGS, {"k": 1})(*ARGS)
+    for p in store.iterdir():
+        p.unlink()
     monkeypatch.setattr(programs, "folder", lambda: None)
-    _same(programs.compile(make(), ARGS, {"k": 1})(*ARGS), jax.jit(make())(*ARGS))
+    _same(programs.compile(make(), ARGS, {"k": 1})(*ARGS), kept)  # the exported call, as with the cache on
+    assert not list(store.iterdir())
