@@ -14,6 +14,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+from cooptele import programs
 from cooptele.batch import load_sweep, run
 from cooptele.batch.engine import plant_key
 from cooptele.batch.store import chunk_path
@@ -54,9 +55,13 @@ def test_results_have_one_row_per_sample_with_parameters_and_flags(reference):
     assert np.all(np.linalg.norm(off, axis=-1) > 0)
 
 
-def test_chunk_size_does_not_change_results(reference, tmp_path):
+def test_chunk_size_does_not_change_results(reference, tmp_path, monkeypatch):
+    assert programs.folder() is not None  # the tests' cache (tests/conftest.py) keeps programs
+    traced = []
+    monkeypatch.setattr(programs, "_export", lambda *a: traced.append(a))  # a trace would come here
     res = run(load_sweep(CI_SWEEP, chunk=3), tmp_path / "c3")  # 4 chunks, each padded to the 4 of the reference
     pd.testing.assert_frame_equal(res, reference, check_exact=True)
+    assert not traced, "the reference run's lowering was not read back from the program store"
 
 
 DEVICE_RTOL = 1e-12  # see docs/performance.md: XLA:CPU compiles the per-device program

@@ -24,8 +24,8 @@ import pandas as pd
 import yaml
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from cooptele.allocation.constraints import NAMES
 from cooptele import programs
+from cooptele.allocation.constraints import NAMES
 from cooptele.batch import store
 from cooptele.batch.spec import RANDOM_GAIN_PATHS, Disc, LogNormal, Normal, Sweep, Uniform
 from cooptele.batch.summary import summarize
