@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import mujoco
+import numpy as np
 
 from cooptele import so3
 from cooptele._engine import mjx
@@ -94,6 +96,10 @@ def _carried(d: mjx.Data) -> MjState:
 
 def _step(model: mjx.Model, s: MjState) -> MjState:
     """``mjx.step`` of the state ``s`` (the fields it does not carry as ``make_data`` has them)."""
+    contact = not int(model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    if model.na or model.nmocap or model.neq or np.any(model.jnt_limited) or contact:
+        raise ValueError("plant.MjState carries what the Euler step reads of a model without activations, mocap "
+                         "bodies, equality constraints, joint limits or contacts; this model has one of them")
     d = mjx.make_data(model).replace(qpos=s.qpos, qvel=s.qvel, ctrl=s.ctrl, qfrc_applied=s.qfrc_applied,
                                      time=s.time, qacc=s.qacc)  # fmt: skip
     return _carried(mjx.step(model, d))
