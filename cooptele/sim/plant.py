@@ -117,7 +117,7 @@ class PlantState:
       sensor: SensorState of the estimator.
     """
 
-    data: mjx.Data
+    data: MjState
     thrust: jax.Array
     esc: delay.Line
     tick: jax.Array
