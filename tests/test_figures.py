@@ -10,6 +10,7 @@ from matplotlib.colors import to_hex
 from cooptele.reports import figures as figs
 from cooptele.reports import mission_figures as mf
 from cooptele.reports import style
+from cooptele.tune import report as tune_report
 
 from helpers import paper_cfg
 
@@ -102,6 +103,25 @@ def _overlap_px2(a, b):
     return max(0.0, min(a.x1, b.x1) - max(a.x0, b.x0)) * max(0.0, min(a.y1, b.y1) - max(a.y0, b.y0))
 
 
+def tune_frames(seed=0):
+    """A tune run's history (10 steps, three tuned elements of two parameters) and its
+    validation frame: random search kept the initial gains (the same values), the
+    gradient and CMA-ES moved."""
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    steps = np.arange(10)
+    history = pd.DataFrame({"step": steps, "objective": 0.1 / (1 + steps), "grad_norm": 0.02 / (1 + steps),
+                            "gains.kp[0]": 1 + 0.1 * steps, "gains.kp[1]": 1 + 0.05 * steps,
+                            "gains.kd[0]": 1 - 0.02 * steps})
+    initial = rng.gamma(2.0, 0.03, 200), rng.gamma(1.0, 0.2, 200)
+    runs = {"initial": initial, "tuned": (0.5 * initial[0], 0.3 * initial[1]), "random_search": initial,
+            "cma_es": (0.45 * initial[0], 0.35 * initial[1])}
+    vframes = pd.concat([pd.DataFrame({"label": lab, "tracking_performance_m": tr, "violation_steps": vi})
+                         for lab, (tr, vi) in runs.items()], ignore_index=True)
+    return history, vframes, [["gains.kp[0]", "gains.kp[1]"], ["gains.kd[0]"]]
+
+
 FIGURES = {
     "fig6": lambda p, m: figs.fig6(flight_log(), paper_cfg(), p, m),
     "fig7": lambda p, m: figs.fig7(flight_log(), p, m),
@@ -113,6 +133,7 @@ FIGURES = {
     "study": lambda p, m: mf.study_figure(
         [{"feedback": arm, "completed": j % 4 != 0, "t_f_s": 25.0 + j % 7, "tracking_performance_m": 0.01 * (1 + j % 3),
           "outcome": "COMPLETED" if j % 4 else "COLLIDED"} for arm in ("on", "off") for j in range(40)], p),
+    "tuning": lambda p, m: tune_report.figure(*tune_frames(), p),
 }
 
 
@@ -131,6 +152,18 @@ def test_legends_lie_outside_every_axes_and_inside_the_figure(tmp_path, name):
         for a in fig.axes:
             assert _overlap_px2(lb, a.get_window_extent(r)) < 1.0, (name, [t.get_text() for t in leg.get_texts()])
         assert lb.x0 >= frame.x0 - 1 and lb.x1 <= frame.x1 + 1 and lb.y0 >= frame.y0 - 1 and lb.y1 <= frame.y1 + 1
+
+
+def test_the_tuning_figure_names_methods_with_the_same_validation_values_in_one_entry(tmp_path):
+    fig = tune_report.figure(*tune_frames(), tmp_path / "tuning.png")
+    hist_axes = [a for a in fig.axes if a.get_ylabel() == "validation samples"]
+    assert len(hist_axes) == 2
+    for a in hist_axes:
+        entries = [t.get_text() for t in a.get_legend().get_texts()]
+        assert entries == ["initial gains = random search", "gradient (this tuner)", "CMA-ES"]
+        # one histogram per entry, each in its method's own colour
+        colors = [to_hex(p.get_edgecolor()) for p in a.patches]
+        assert len(set(colors)) == 3 and len(a.patches) == 3
 
 
 def test_a_diverged_flight_is_marked_on_each_figure_and_titled(tmp_path):

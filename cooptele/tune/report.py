@@ -56,10 +56,37 @@ def markdown(report: dict, tune) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figure(history, vframes, space, path) -> None:
+def _distributions(vframes, col) -> list[tuple[str, str, np.ndarray]]:
+    """(legend label, colour, finite values) of each method on the validation set, in the
+    order of LABELS; methods with the same values (a baseline that kept the initial gains)
+    share one entry, "initial gains = random search", since one histogram would hide the other."""
+    groups: list[tuple[list[str], str, np.ndarray]] = []
+    for k, lab in enumerate(LABELS):
+        rows = vframes["label"] == lab
+        if not rows.any():
+            continue
+        d = np.asarray(vframes.loc[rows, col], float)
+        for names, _, other in groups:
+            if np.array_equal(d, other, equal_nan=True):
+                names.append(LABELS[lab])
+                break
+        else:
+            groups.append(([LABELS[lab]], f"C{k}", d))
+    return [(" = ".join(names), color, d[np.isfinite(d)]) for names, color, d in groups]
+
+
+def figure(history, vframes, columns, path):
     """Objective and gradient norm, the tuned parameters (relative to their initial values),
-    and the validation distributions of tracking and violations before and after."""
-    fig, axes = style.subplots(2, 2, figsize=(11, 7))
+    and the validation distributions of tracking and violations of every method.
+
+    Args:
+      history: the run's ``history.parquet`` frame (``step``, ``objective``, ``grad_norm``
+        and a column per tuned element).
+      vframes: the run's ``validation.parquet`` frame (``label`` names the method).
+      columns: the history columns of each tuned parameter, one list per parameter (one
+        line style each, one colour per element).
+    Returns the (closed) figure, saved to ``path``."""
+    fig, axes = style.subplots(2, 2, figsize=(13, 7))
     ax = axes[0, 0]
     ax.plot(history["step"], history["objective"], label="objective (window)")
     ax.set_xlabel("step")
@@ -70,26 +97,26 @@ def figure(history, vframes, space, path) -> None:
     ax.set_title("objective over the steps")
     ax = axes[0, 1]
     styles = ("-", "--", ":", "-.")
-    i = 0
-    for k, e in enumerate(space.entries):  # one line style per tuned gain, one colour per element
-        for j in range(e.size):
-            lab = space.labels()[i]
-            i += 1
+    for k, cols in enumerate(columns):
+        for j, lab in enumerate(cols):
             x = np.asarray(history[lab], float)
             ax.plot(history["step"], x / x[0], lw=1.0, ls=styles[k % len(styles)], color=f"C{j % 10}", label=lab)
     ax.set_xlabel("step")
     ax.set_ylabel("value / initial")
     ax.set_title("tuned parameters")
-    ax.legend(fontsize=6, ncol=2)
-    for ax, col, label in ((axes[1, 0], "tracking_performance_m", "tracking (1/t_f) int |x~| dt (m)"),
-                           (axes[1, 1], "violation_steps", "summed violation fractions (9)-(12)")):
-        data = {lab: np.asarray(vframes.loc[vframes["label"] == lab, col], float) for lab in LABELS
-                if (vframes["label"] == lab).any()}
-        allv = np.concatenate([d[np.isfinite(d)] for d in data.values()])
+    for a, col, label in ((axes[1, 0], "tracking_performance_m", "tracking (1/t_f) int |x~| dt (m)"),
+                          (axes[1, 1], "violation_steps", "summed violation fractions (9)-(12)")):
+        dists = _distributions(vframes, col)
+        allv = np.concatenate([d for _, _, d in dists])
         bins = np.linspace(allv.min(), allv.max() + 1e-12, 40)
-        for lab, d in data.items():
-            ax.hist(d[np.isfinite(d)], bins=bins, histtype="step", lw=1.2, label=LABELS[lab])
-        ax.set_xlabel(label)
-        ax.set_ylabel("validation samples")
-        ax.legend(fontsize=7)
+        for name, color, d in dists:
+            a.hist(d, bins=bins, histtype="step", lw=1.2, color=color, label=name)
+        a.set_xlabel(label)
+        a.set_ylabel("validation samples")
+    style.legend_outside(axes[0, 0], ax2)
+    style.legend_outside(axes[0, 1], fontsize=6, ncol=1 + sum(map(len, columns)) // 8)
+    for a in axes[1]:
+        style.legend_outside(a, fontsize=7)
     save_figure(fig, path, dpi=120)
+    style.plt.close(fig)
+    return fig

@@ -225,7 +225,9 @@ def run(tune, out: Path, *, progress=None, stop_after: int | None = None, device
     from cooptele.tune.report import figure, markdown
 
     atomic_write_text(out / "report.md", markdown(report, tune))
-    figure(pd.read_parquet(out / "history.parquet"), vframes, space, out / "tuning.png")
+    labels = iter(space.labels())
+    columns = [[next(labels) for _ in range(e.size)] for e in space.entries]
+    figure(pd.read_parquet(out / "history.parquet"), vframes, columns, out / "tuning.png")
     return report
 
 

@@ -33,7 +33,7 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from cooptele.config.load import ConfigError, _format, read_base, set_dotted, validate
+from cooptele.config.load import ConfigError, format_errors, read_base, set_dotted, validate
 from cooptele.config.schema import ScenarioConfig
 from cooptele.config.strict import Strict, read_yaml
 from cooptele.tune.objective import AGGREGATES, MISSION_TERMS, TERMS
@@ -212,7 +212,7 @@ def load_tune(path: str | Path, overrides: dict[str, Any] | None = None) -> Tune
     try:
         spec = TuneSpec.model_validate(raw)
     except ValidationError as err:
-        raise ConfigError(_format(err)) from None
+        raise ConfigError(format_errors(err)) from None
     base_raw = read_base(path.parent, spec.base)
     plain = json.loads(validate(base_raw).model_dump_json())
     for key in spec.overrides:
