@@ -33,7 +33,7 @@ from scipy import stats
 from scipy.stats import qmc
 
 from cooptele.batch.spec import INFORMATION_TERMS, Sweep, SweepSpec, feedback_off
-from cooptele.config.load import ConfigError, _format, read_scenario, validate
+from cooptele.config.load import ConfigError, format_errors, read_scenario, validate
 from cooptele.reports.study import PAPER, study_rows
 
 # What a candidate may change: name -> (what it sets, lower bound, upper bound). A
@@ -188,7 +188,7 @@ def calibration_sweep(config: str | Path, names, values: np.ndarray, subjects: i
     try:
         spec = SweepSpec.model_validate(body)
     except ValidationError as err:
-        raise ConfigError(_format(err)) from None
+        raise ConfigError(format_errors(err)) from None
     return Sweep(spec, base_raw, None)
 
 

@@ -43,8 +43,7 @@ from pydantic import (
 
 from cooptele.config.load import (
     ConfigError,
-    _format,
-    _set_dotted,
+    format_errors,
     read_base,
     read_scenario,
     validate,
@@ -306,7 +305,7 @@ def load_sweep(path: str | Path, chunk: int | None = None, lanes: int | None = N
     try:
         spec = SweepSpec.model_validate(raw)
     except ValidationError as err:
-        raise ConfigError(_format(err)) from None
+        raise ConfigError(format_errors(err)) from None
     base_raw = read_base(path.parent, spec.base)  # the base itself must be valid
     for key in spec.overrides:
         if _known_path(json.loads(validate(base_raw).model_dump_json()), [key]) is not None:
@@ -355,9 +354,9 @@ def study_sweep(config: str | Path, subjects: int, *, seed: int = 0, chunk: int 
     try:
         spec = SweepSpec.model_validate(body)
     except ValidationError as err:
-        raise ConfigError(_format(err)) from None
+        raise ConfigError(format_errors(err)) from None
     return Sweep(spec, base_raw, None)
 
 
 __all__ = ["ConfigError", "FEEDBACK_TERMS", "INFORMATION_TERMS", "Sweep", "SweepSpec", "feedback_off", "load_sweep",
-           "study_sweep", "RANDOM_GAIN_PATHS", "_set_dotted"]
+           "study_sweep", "RANDOM_GAIN_PATHS"]

@@ -13,7 +13,8 @@ from cooptele.errors import ConfigError
 from cooptele.model.geometry import check_grasp
 
 
-def _format(err: ValidationError) -> str:
+def format_errors(err: ValidationError) -> str:
+    """A pydantic ValidationError as one line per problem: ``dotted.key: rule (got value)``."""
     lines = []
     for e in err.errors():
         if e["type"] == "missing" and e["loc"] and isinstance(e["loc"][-1], int):
@@ -35,7 +36,8 @@ def _format(err: ValidationError) -> str:
     return "\n".join(lines)
 
 
-def _set_dotted(tree: dict, key: str, value: Any) -> None:
+def set_dotted(tree: dict, key: str, value: Any) -> None:
+    """``tree[a][b][c] = value`` for ``key`` 'a.b.c' (sections created as needed)."""
     parts = key.split(".")
     node = tree
     for p in parts[:-1]:
@@ -60,11 +62,11 @@ def validate(raw: dict, overrides: dict[str, Any] | None = None) -> ScenarioConf
     """Validate a raw mapping (plus dotted overrides) into a frozen ScenarioConfig."""
     raw = dict(raw or {})
     for k, v in (overrides or {}).items():
-        _set_dotted(raw, k, v)
+        set_dotted(raw, k, v)
     try:
         cfg = ScenarioConfig.model_validate(raw)
     except ValidationError as err:
-        raise ConfigError(_format(err)) from None
+        raise ConfigError(format_errors(err)) from None
     check_grasp(cfg)  # the layout needs the validated numbers
     return cfg
 
@@ -102,7 +104,3 @@ def read_base(parent: Path, base: str) -> dict[str, Any]:
         raise ConfigError(f"base ({base}): {str(e).splitlines()[0]}") from None
     return raw
 
-
-def set_dotted(tree: dict, key: str, value: Any) -> None:
-    """``tree[a][b][c] = value`` for ``key`` 'a.b.c' (sections created as needed)."""
-    _set_dotted(tree, key, value)
