@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TUNE = ROOT / "configs" / "tune"
 PAPER_CI = TUNE / "paper_offsets_ci.yaml"
 REL = 1e-3
-VOLATILE = ("wall_s", "evals")  # wall-clock measurements: differ between any two runs
+VOLATILE = ("wall_s",)  # wall-clock: differs between any two runs (the CI file fixes the gradient's cost)
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +40,13 @@ def test_paper_ci_runs_end_to_end_and_its_tuned_yaml_flies_as_validated(paper_ru
     np.testing.assert_allclose(cfg.gains.kp, report["tuned"]["gains.kp"], rtol=0, atol=0)
     assert cfg.gains.epsilon == report["tuned"]["gains.epsilon"]
     assert report["tuned"] != report["initial"]
+    # the budget at the file's rate (a gradient = 3 forward windows), the measured one beside it:
+    # each step flies its window's start (w windows) and takes one gradient
+    hist = pd.read_parquet(paper_run / "history.parquet")
+    assert report["cost"]["gradient_in_forwards"] == 3.0 and report["cost"]["measured_in_forwards"] > 0
+    np.testing.assert_array_equal(hist["evals"], np.cumsum(hist["window"] + 3.0))
+    assert report["evals"] == hist["evals"].iloc[-1]
+    assert "a gradient counted as 3.00 forward windows, measured at" in (paper_run / "report.md").read_text()
     for m in ("random_search", "cma_es"):
         assert 0 < report["baseline"][m]["evals"] <= report["evals"] + 1e-9  # the gradient run's budget
     # the tuned YAML as a scenario, flown with its own gains: the "tuned" validation rows, bitwise

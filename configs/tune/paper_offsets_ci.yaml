@@ -17,4 +17,4 @@ validation: {samples: 4, seed: 1, lanes: 2}
 horizon: {window: 0.3, placement: cycle}
 optimizer: {name: adam, learning_rate: 0.05, steps: 2}
 checkpoint_every: 1
-baseline: {methods: [random_search, cma_es], population: 2, sigma: 0.3}
+baseline: {methods: [random_search, cma_es], population: 2, sigma: 0.3, gradient_cost: 3.0}

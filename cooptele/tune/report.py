@@ -25,9 +25,13 @@ def markdown(report: dict, tune) -> str:
     cols = dict(REPORTED, **(MISSION_REPORTED if mission else {}))
     v = report["validation"]
     n = next(iter(v["initial"].values()))["n"]
+    cost = report["cost"]
+    rate = (f"a gradient counted as {cost['gradient_in_forwards']:.2f} forward windows, measured at "
+            f"{cost['measured_in_forwards']:.2f}" if "measured_in_forwards" in cost else
+            f"a gradient measured at {cost['gradient_in_forwards']:.2f} forward windows")
     lines = [f"# Tuning `{report['name']}`", "",
              f"{report['steps']} gradient steps, {report['evals']:.1f} forward-equivalent evaluations "
-             f"(a gradient measured at {report['cost']['gradient_in_forwards']:.2f} forward windows), "
+             f"({rate}), "
              f"{report['wall_s']:.0f} s wall on {', '.join(report['devices'])}; validation: {n} samples, "
              "full-length flights, common random numbers.", ""]
     for c, (label, unit) in cols.items():

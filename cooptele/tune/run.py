@@ -177,6 +177,10 @@ def run(tune, out: Path, *, progress=None, stop_after: int | None = None, device
         d0 = draws_fixed if draws_fixed is not None else problem.shard(problem.draws(tr.seed, train_js(tune, 0),
                                                                                      radius["train"]), tr.samples)
         cost = measure_cost(problem, theta0, d0, 0)
+        if spec.baseline is not None and spec.baseline.gradient_cost is not None:
+            # the budget at the file's rate, the measured one kept beside it
+            cost.update(measured_in_forwards=cost["gradient_in_forwards"],
+                        gradient_in_forwards=float(spec.baseline.gradient_cost))
     evals = history[-1]["evals"] if history else 0.0
     labels = space.labels()
     for step in range(start, steps):

@@ -116,6 +116,10 @@ class BaselineSpec(Strict):
     population: int = Field(8, ge=2, le=4096, description="candidates per generation (CMA-ES's popsize)")
     sigma: float = Field(0.3, gt=0, le=5, description="CMA-ES initial step, in the optimizer's (log) units")
     seed: int = Field(0, ge=0)
+    gradient_cost: float | None = Field(
+        None, gt=0, le=1000,
+        description="a gradient's cost in forward windows, the exchange rate of the baselines' budget; "
+                    "unset: measured in the run (the budget then moves a little with the machine's timing)")
 
 
 class TuneSpec(Strict):
