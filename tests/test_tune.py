@@ -143,6 +143,7 @@ BAD = {
     "unknown aggregate": ({"objective__aggregate": {"kind": "median"}}, "objective.aggregate.kind: unknown aggregate"),
     "missing optimizer steps": ({"optimizer__steps": None}, "optimizer.steps: Field required"),
     "bad override": ({"overrides": {"vehicles.mass": -1.0}}, "overrides: vehicles.mass"),
+    "non-positive gradient cost": ({"baseline__gradient_cost": 0.0}, "baseline.gradient_cost: Input should be greater than 0"),
 }
 
 
