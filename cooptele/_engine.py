@@ -45,6 +45,30 @@ headless_gl()
 mjx = import_mjx()
 
 
+CACHE_MAX_MB = 4096  # the cache folder's default bound
+
+
+def cache_max_bytes() -> int:
+    """The compilation cache's bound in bytes: ``COOPTELE_CACHE_MAX_MB`` megabytes (default
+    4096; ``-1``: unbounded). A value that is not a number is refused with one warning line
+    naming the variable, and the default holds."""
+    import os
+    import warnings
+
+    raw = os.environ.get("COOPTELE_CACHE_MAX_MB", "").strip()
+    if not raw:
+        return CACHE_MAX_MB << 20
+    try:
+        mb = float(raw)
+    except ValueError:
+        mb = None
+    if mb is None or not (mb > 0 or mb == -1):
+        warnings.warn(f"COOPTELE_CACHE_MAX_MB: expected megabytes > 0 or -1 (unbounded), got {raw!r}; "
+                      f"using {CACHE_MAX_MB}", stacklevel=2)
+        return CACHE_MAX_MB << 20
+    return -1 if mb == -1 else int(mb * 2**20)
+
+
 def enable_compilation_cache() -> str | None:
     """Turn on JAX's persistent compilation cache in a user cache folder; returns the folder.
 
@@ -72,6 +96,9 @@ def enable_compilation_cache() -> str | None:
     except OSError:
         return None  # an unwritable cache folder must not stop a flight
     jax.config.update("jax_compilation_cache_dir", folder)
+    # bounded: the least recently used programs go first (JAX's LRU eviction, filelock);
+    # the lowerings in programs/ get a tenth of the bound (cooptele.programs)
+    jax.config.update("jax_compilation_cache_max_size", cache_max_bytes())
     if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
         # every program, the small ones too: JAX keeps only those that took over 1 s to
         # compile, and the set-up's eager operations (one small program each) took 4.4 s of

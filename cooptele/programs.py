@@ -175,9 +175,48 @@ def _load(path: Path):
         from jax import export
 
         out_tree, blob = pickle.loads(path.read_bytes())
-        return export.deserialize(bytearray(blob)), out_tree
+        kept = export.deserialize(bytearray(blob)), out_tree
     except Exception:  # noqa: BLE001 - absent, unreadable, or written by other code: trace again
         return None
+    try:
+        os.utime(path)  # last used now: the store evicts the least recently used first
+    except OSError:
+        pass
+    return kept
+
+
+def budget() -> int:
+    """Bytes the store may hold: a tenth of the compilation cache's bound (-1: unbounded)."""
+    total = int(jax.config.jax_compilation_cache_max_size)
+    return -1 if total < 0 else total // 10
+
+
+def prune(where: Path, limit: int, keep: Path | None = None) -> list[Path]:
+    """Delete the least recently used programs in ``where`` until they hold at most
+    ``limit`` bytes (``keep``, the one just written, stays); returns those deleted."""
+    if limit < 0:
+        return []
+    entries = []
+    for p in where.glob("*" + SUFFIX):
+        try:
+            st = p.stat()
+        except OSError:  # deleted by another process meanwhile
+            continue
+        entries.append((st.st_mtime, st.st_size, p))
+    total = sum(size for _, size, _ in entries)
+    gone = []
+    for _, size, p in sorted(entries, key=lambda e: e[0]):
+        if total <= limit:
+            break
+        if p == keep:
+            continue
+        try:
+            p.unlink()
+        except OSError:
+            continue
+        total -= size
+        gone.append(p)
+    return gone
 
 
 def _save(path: Path, kept) -> None:
@@ -211,6 +250,7 @@ def compile(fn, args: tuple, key, timing: dict | None = None):  # noqa: A001 - j
         kept = _export(jitted, args)
         if kept is not None and path is not None:
             _save(path, kept)
+            prune(where, budget(), keep=path)
     if kept is not None:
         lowered = jax.jit(kept[0].call).lower(*jax.tree.leaves(args))
     else:

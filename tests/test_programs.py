@@ -2,12 +2,14 @@
 not traced, and computes what the traced function does; anything that changes the
 program changes its name; a store that cannot be used costs a trace, never a result."""
 
+import os
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cooptele import programs
+from cooptele import _engine, programs
 from cooptele.struct import pytree_dataclass, static_field
 
 
@@ -98,3 +100,49 @@ def test_with_the_cache_off_nothing_is_kept_and_the_program_is_the_same(store, m
     monkeypatch.setattr(programs, "folder", lambda: None)
     _same(programs.compile(make(), ARGS, {"k": 1})(*ARGS), kept)  # the exported call, as with the cache on
     assert not list(store.iterdir())
+
+
+def test_the_store_keeps_its_bound_by_evicting_the_least_recently_used(store, monkeypatch):
+    """Three programs under a bound that holds two: writing the third evicts the one used
+    longest ago, and loading a program counts as a use."""
+    keys = [{"k": i} for i in range(3)]
+    programs.compile(make(), ARGS, keys[0])
+    size = next(store.glob("*" + programs.SUFFIX)).stat().st_size
+    monkeypatch.setattr(programs, "budget", lambda: int(2.5 * size))
+    programs.compile(make(), ARGS, keys[1])
+    path = {i: store / (programs.digest(keys[i], ARGS) + programs.SUFFIX) for i in range(3)}
+    for i, t in ((0, 1_000), (1, 2_000)):
+        os.utime(path[i], (t, t))  # 0 written before 1
+    TRACES.clear()
+    programs.compile(make(), ARGS, keys[0])  # read back: now the most recently used
+    assert not TRACES and path[0].stat().st_mtime > 2_000
+    programs.compile(make(), ARGS, keys[2])  # over the bound: the least recently used goes
+    assert path[0].exists() and path[2].exists() and not path[1].exists()
+
+
+def test_prune_deletes_oldest_first_and_spares_the_program_just_written(tmp_path):
+    files = []
+    for i in range(4):
+        p = tmp_path / f"{i}{programs.SUFFIX}"
+        p.write_bytes(b"x" * 100)
+        os.utime(p, (1_000 + i, 1_000 + i))
+        files.append(p)
+    (tmp_path / "other.txt").write_bytes(b"y" * 1000)  # not a program: not counted, not touched
+    assert programs.prune(tmp_path, -1) == []  # unbounded
+    gone = programs.prune(tmp_path, 250, keep=files[0])
+    assert gone == [files[1], files[2]]
+    assert [p.exists() for p in files] == [True, False, False, True] and (tmp_path / "other.txt").exists()
+
+
+def test_the_cache_bound_is_read_from_the_environment_and_a_bad_value_is_refused_in_one_line(monkeypatch):
+    assert jax.config.jax_compilation_cache_max_size == _engine.cache_max_bytes()  # set at import
+    monkeypatch.delenv("COOPTELE_CACHE_MAX_MB", raising=False)
+    assert _engine.cache_max_bytes() == _engine.CACHE_MAX_MB << 20
+    monkeypatch.setenv("COOPTELE_CACHE_MAX_MB", "512")
+    assert _engine.cache_max_bytes() == 512 << 20
+    monkeypatch.setenv("COOPTELE_CACHE_MAX_MB", "-1")
+    assert _engine.cache_max_bytes() == -1
+    for bad in ("lots", "0"):
+        monkeypatch.setenv("COOPTELE_CACHE_MAX_MB", bad)
+        with pytest.warns(UserWarning, match=r"COOPTELE_CACHE_MAX_MB: expected megabytes > 0 or -1"):
+            assert _engine.cache_max_bytes() == _engine.CACHE_MAX_MB << 20
