@@ -96,9 +96,15 @@ def enable_compilation_cache() -> str | None:
     except OSError:
         return None  # an unwritable cache folder must not stop a flight
     jax.config.update("jax_compilation_cache_dir", folder)
-    # bounded: the least recently used programs go first (JAX's LRU eviction, filelock);
+    # bounded: the least recently used programs go first (JAX's LRU eviction, which needs
+    # filelock, a dependency; without it JAX would refuse to compile, so it stays unbounded);
     # the lowerings in programs/ get a tenth of the bound (cooptele.programs)
-    jax.config.update("jax_compilation_cache_max_size", cache_max_bytes())
+    try:
+        import filelock  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        jax.config.update("jax_compilation_cache_max_size", cache_max_bytes())
     if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
         # every program, the small ones too: JAX keeps only those that took over 1 s to
         # compile, and the set-up's eager operations (one small program each) took 4.4 s of
