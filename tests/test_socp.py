@@ -353,6 +353,36 @@ def test_infeasible_is_the_soft_least_squares():
         assert hard_violation(p, np.asarray(x[i]), DIMS) <= _VIOL_F64
 
 
+def test_elastic_phase_ends_at_its_nearest_iterate():
+    """At a tolerance the elastic phase cannot meet in float64 (1e-11: its penalty leaves
+    the dual residual near 1e-6), the iterations go on past the best iterate into a badly
+    conditioned Newton system, where the residuals can grow by orders of magnitude. Each
+    infeasible lane must still end at the elastic optimum: on the beyond-capacity problems
+    (second-order cones, the joint cones soft) and on their polyhedral outer version (dense
+    core; most of these become feasible), every lane Clarabel finds infeasible INFEASIBLE,
+    the hard cones kept, and the elastic objective within 1e-8 of Clarabel's."""
+    progs, _, _ = problems()
+    n = progs.q.shape[0]
+    p = jax.tree.map(lambda a: a[n - N_INFEASIBLE:], progs)
+    st = socp.F64.replace(tol=1e-11, iterations=30)
+    rho, rho_s = st.elastic_penalty, st.soft_penalty
+    poly = jax.vmap(lambda pr: rp.polyhedral_outer(pr, DIMS)[0])(p)
+    pdims = rp.polyhedral_outer(lane(p, 0), DIMS)[1].replace(blocks=())
+    for q, dims, least in ((p, DIMS, N_INFEASIBLE), (poly, pdims, 10)):
+        x, info = jax.jit(lambda q, d=dims: socp.solve_batch(q, d, settings=st, chunk=8))(q)
+        x, status = np.asarray(x), np.asarray(info.status)
+        infeasible = [i for i in range(N_INFEASIBLE) if clarabel_solve(lane(q, i), dims)[1] != "Solved"]
+        assert len(infeasible) >= least, len(infeasible)
+        np.testing.assert_array_equal(status[infeasible], socp.Status.INFEASIBLE)
+        for i in infeasible:
+            pi = lane(q, i)
+            xr, stc = soft_elastic_reference(pi, dims, rho, rho_s)
+            assert stc in ("Solved", "AlmostSolved"), (i, stc)
+            fx, fr = (soft_merit(pi, v, dims, rho, rho_s) for v in (x[i], xr))
+            assert fx <= fr + 1e-8 * abs(fr), (dims.soc != (), i, fx, fr)
+            assert hard_violation(pi, x[i], dims) <= _VIOL_F64, (dims.soc != (), i)
+
+
 @pytest.mark.slow
 def test_vmap_solve_equals_solve_batch():
     progs, _, _ = problems()

@@ -30,7 +30,9 @@ Algorithm (CVXOPT ``coneqp`` / ECOS style):
   + rho_s/2 |v|^2 (``elastic_penalty``, ``soft_penalty``; rho >> rho_s: A x = b first),
   every other cone kept, in coordinates x = x_p + N a + R y / sqrt(rho), R = A^+, so
   the penalties are |y|^2 / 2 and |v'|^2 / 2. Status INFEASIBLE when that solution
-  misses A x = b or a cone by more than ``infeasible_tol``; MAX_ITER otherwise.
+  misses A x = b or a cone by more than ``infeasible_tol``; MAX_ITER otherwise. An
+  unconverged re-solve ends at its iterate nearest convergence, not its last: its
+  penalty leaves a dual-residual floor beyond which the iterates degrade.
 - **Straggler buffers.** With many lanes, every lane runs ``compact_after``
   iterations; the unconverged ones are then gathered (argsort, fixed-size
   buffers, a while_loop over as many buffers as they fill) to finish the main

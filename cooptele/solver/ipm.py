@@ -66,6 +66,17 @@ def _residuals(core: _Core, it: _Iterate):
     return rx, rz, gap, (Pa, Gz, Ga)
 
 
+def _scales(core, it, terms, tol, loose=False, dual_tol=None):
+    """What the dual residual, the primal residual and the gap are each held to (see
+    :func:`_converged`), per lane."""
+    Pa, Gz, Ga = terms
+    pobj = jnp.sum(it.a * (0.5 * Pa + core.q), axis=0) + (core.c0 if loose else 0.0)
+    big_d = jnp.maximum(jnp.maximum(_amax(Pa), _amax(core.q)), _amax(Gz))
+    big_p = jnp.maximum(jnp.maximum(_amax(Ga), _amax(it.s)), _amax(core.h))
+    dtol = tol if dual_tol is None else max(tol, dual_tol)
+    return dtol * (1.0 + big_d), tol * (1.0 + big_p), tol * (1.0 + jnp.abs(pobj))
+
+
 def _converged(core, it, rx, rz, gap, terms, tol, loose=False, dual_tol=None):
     """Residuals and gap relative to the size of their terms, each <= tol.
 
@@ -73,12 +84,15 @@ def _converged(core, it, rx, rz, gap, terms, tol, loose=False, dual_tol=None):
     with (|G a|, |s|, |h|); gap: s^T z <= tol (1 + |reduced objective|). loose: the
     gap relative to the objective of the original problem (constant at x_p included),
     accepted only for a lane whose next step hits the rounding limit of the cone."""
-    Pa, Gz, Ga = terms
-    pobj = jnp.sum(it.a * (0.5 * Pa + core.q), axis=0) + (core.c0 if loose else 0.0)
-    big_d = jnp.maximum(jnp.maximum(_amax(Pa), _amax(core.q)), _amax(Gz))
-    big_p = jnp.maximum(jnp.maximum(_amax(Ga), _amax(it.s)), _amax(core.h))
-    dtol = tol if dual_tol is None else max(tol, dual_tol)
-    return (_amax(rx) <= dtol * (1.0 + big_d)) & (_amax(rz) <= tol * (1.0 + big_p)) & (gap <= tol * (1.0 + jnp.abs(pobj)))
+    d, p, g = _scales(core, it, terms, tol, loose, dual_tol)
+    return (_amax(rx) <= d) & (_amax(rz) <= p) & (gap <= g)
+
+
+def _distance(core, it, rx, rz, gap, terms, tol, dual_tol=None):
+    """How far a lane is from :func:`_converged`: the largest of its dual residual, primal
+    residual and gap, each over what it is held to (<= 1: converged)."""
+    d, p, g = _scales(core, it, terms, tol, dual_tol=dual_tol)
+    return jnp.maximum(jnp.maximum(_amax(rx) / d, _amax(rz) / p), gap / g)
 
 
 def _certified(Gz, hz, settings):
@@ -207,15 +221,19 @@ def _backtrack(it, new, ok, lay, factors):
     return lax.cond(jnp.any(~ok & ~it.done), retry, lambda c: c, (new, ok))
 
 
-def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, early_exit=False, exit_when_done=False):
+def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, early_exit=False, exit_when_done=False,
+         keep_best=False):
     """n_iter steps in lax.scan; a lane freezes (jnp.where) once converged.
 
     With kappa: Newton steps towards the relaxed point, no convergence test.
     exit_when_done: a while_loop that stops once every lane is done (same per-lane
     arithmetic). early_exit: that, and a stalled lane stops (for compacted buffers and
-    loops that nothing follows)."""
+    loops that nothing follows). keep_best: a lane that does not converge ends at its
+    iterate nearest convergence (:func:`_distance`), not its last (see :func:`_better`; on the
+    XLA path: the fused kernel ends at its last)."""
 
     dense = not isinstance(core.G, _BlockedG)
+    keep_best = keep_best and kappa is None
     if kappa is None and pallas_qp.supported(settings, lay):
         if dense:
             G, blk = core.G, {}
@@ -232,8 +250,12 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
         return _Iterate(a=a, s=s, z=z, done=done, steps=steps, cert=cert), (rx[None], rz[None], gap)
 
     def body(it):
+        if keep_best:
+            it, best = it
         if kappa is None:
             rx, rz, gap, terms = _residuals(core, it)
+            if keep_best:
+                best = _better(best, it, _distance(core, it, rx, rz, gap, terms, settings.tol, settings.dual_tol))
             it = it.replace(done=it.done | _converged(core, it, rx, rz, gap, terms, settings.tol, dual_tol=settings.dual_tol))
             it = _stop_if_certified(it, _certified(terms[1], jnp.sum(core.h * it.z, axis=0), settings))
         new = _ipm_step(core, it, lay, degree, settings, kappa, refine)
@@ -249,12 +271,33 @@ def _run(core, it, lay, degree, settings, n_iter, kappa=None, refine=False, earl
             new = new.replace(done=new.done | loose)
             if early_exit:
                 new = _stop_if_stalled(new, ~it.done & ~ok & ~loose)
-        return new
+        return (new, best) if keep_best else new
 
+    if keep_best:
+        it = (it, (jnp.full(it.done.shape, jnp.inf, it.s.dtype), it.a, it.s, it.z))
+    done = (lambda c: jnp.all(c[0].done)) if keep_best else (lambda c: jnp.all(c.done))
     if (early_exit or exit_when_done) and kappa is None:
-        _, it = lax.while_loop(lambda c: (c[0] < n_iter) & ~jnp.all(c[1].done), lambda c: (c[0] + 1, body(c[1])), (0, it))
+        _, it = lax.while_loop(lambda c: (c[0] < n_iter) & ~done(c[1]), lambda c: (c[0] + 1, body(c[1])), (0, it))
     else:
         it, _ = lax.scan(lambda c, _: (body(c), None), it, None, length=n_iter)
-    rx, rz, gap, terms = _residuals(core, it)
+    rx, rz, gap, terms = _residuals(core, it[0] if keep_best else it)
+    if keep_best:
+        it, best = it
+        conv = _converged(core, it, rx, rz, gap, terms, settings.tol, dual_tol=settings.dual_tol)
+        back = ~conv & ~(_distance(core, it, rx, rz, gap, terms, settings.tol, settings.dual_tol) <= best[0])
+        it = it.replace(a=jnp.where(back, best[1], it.a), s=jnp.where(back, best[2], it.s), z=jnp.where(back, best[3], it.z))
+        rx, rz, gap, terms = _residuals(core, it)
     it = it.replace(done=it.done | _converged(core, it, rx, rz, gap, terms, settings.tol, dual_tol=settings.dual_tol))
     return it, (rx, rz, gap)
+
+
+# In the elastic phase the penalty makes H = P + G^T W^-2 G badly conditioned as the gap
+# closes: on a lane whose dual residual stops short of its tolerance, the iterations that
+# follow can lose it by orders of magnitude (measured: from 3e-6 to 1e6 within 25 steps,
+# the elastic objective 8 % above its optimum). That phase therefore ends each lane that
+# does not converge at the iterate nearest convergence it visited.
+def _better(best, it, dist):
+    """(distance, a, s, z) of the nearest-to-convergence iterate so far, ``it`` at ``dist``
+    taken where it is nearer (a frozen lane's iterate does not move, so it changes nothing)."""
+    take = dist < best[0]
+    return (jnp.where(take, dist, best[0]),) + tuple(jnp.where(take, n, o) for n, o in zip((it.a, it.s, it.z), best[1:]))

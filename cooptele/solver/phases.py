@@ -329,7 +329,7 @@ def _phase2(prog, elim, sol1, dims, settings, active=None):
     if active is not None:
         it = it.replace(done=~active | _kept(sol1, settings))
     it, (rx, rz, gap) = _run(core, it, lay, degree, run_st, settings.elastic_iterations, refine=True,
-                             early_exit=active is not None)
+                             early_exit=active is not None, keep_best=True)
     m = elim.N.shape[1] + elim.R.shape[1]
     x = elim.x_p + _mv(_elastic_basis(elim, settings.elastic_penalty), it.a[:m])
     res = jnp.sqrt(jnp.sum((_mv(prog.A, x) - prog.b) ** 2, axis=0))
