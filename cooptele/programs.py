@@ -21,10 +21,11 @@ Every program is called as exported (``Exported.call``), kept or not: XLA compil
 that call a little differently from the traced function (last-ulp differences in
 float64 on the CPU), so results depend neither on the cache being on nor on the program
 having been read back (``tests/test_programs.py``). XLA's compile of it is served by the
-persistent cache. The folder only grows (as JAX's cache does): delete it, or
-``programs/`` in it, at will. With the cache off (``COOPTELE_CACHE_DIR=off``) or without
-``flatbuffers`` (serialisation) nothing is kept; a function ``jax.export`` refuses
-compiles as ``jax.jit(fn).lower(*args).compile()`` would.
+persistent cache. ``programs/`` holds at most a tenth of the cache's bound
+(``COOPTELE_CACHE_MAX_MB``; :func:`prune` deletes the least recently used first); the
+cache folder, or ``programs/`` in it, can be deleted at will. With the cache off
+(``COOPTELE_CACHE_DIR=off``) or without ``flatbuffers`` (serialisation) nothing is
+kept; a function ``jax.export`` refuses compiles as ``jax.jit(fn).lower(*args).compile()`` would.
 """
 
 from __future__ import annotations
